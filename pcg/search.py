@@ -1,13 +1,21 @@
 """Step 4: shortest 3-2-3 gait over boxes, searching the sub-cube graph implicitly.
 
 A state is the box of postures reachable with a given number of exchanges inside one cube: after
-limb a is placed into cube C its a-interval is all of C's, while the other limbs keep their
+limb e is placed into cube C its e-interval is all of C's, while the other limbs keep their
 intervals cut down to C's. Boxes stay boxes under these moves, and the union of the states at
 depth d is exactly the union of the paper's sub-cubes at graph distance d, so a breadth-first
 search over states gives the paper's exchange count without building the arrangement. Two
 intervals are compatible when they overlap by at least ``min_width`` (the paper: a shared
 sub-cube projection); a degenerate interval (a footpad still at its start foothold) must lie in
-the other. States dominated by an earlier state of the same cube are dropped.
+the other.
+
+The frontier holds half-states: a state together with the limb x to lift next. Lifting e again
+is never needed (the parent state could have placed e there directly, one exchange earlier), so
+x is one of the two other limbs, and what a move from (state, x) can reach depends only on the
+box, e's interval (all of the box's) and the third limb's interval. A half-state is therefore
+dropped when an earlier one of the same box, limbs and point pattern has a third-limb interval
+containing its own: a one-dimensional test, done for all half-states of a depth at once on
+integer ranks of the interval ends (every end is a face of some box or a start coordinate).
 """
 
 from __future__ import annotations
@@ -39,7 +47,7 @@ class BoxPath:
 
 @dataclass
 class SearchResult:
-    """The path (None if T was not reached) and every state the search created: its
+    """The path (None if T was not reached) and every state the search kept: its
     intervals (M, 3), box (M,; -1 for S), parent state (M,) and the limb moved into it (M,)."""
 
     path: BoxPath | None
@@ -63,6 +71,62 @@ def _compatible(lo, hi, point, blo, bhi, axis, min_width):
     inside = (b_lo <= s_lo + 1e-12) & (s_lo <= b_hi + 1e-12)
     overlap = np.minimum(s_hi, b_hi) - np.maximum(s_lo, b_lo) >= min_width
     return np.where(s_pt, inside, overlap)
+
+
+class _Ranks:
+    """Integer ranks of interval ends; ends closer than ``tol`` share a rank."""
+
+    def __init__(self, values: np.ndarray, tol: float):
+        self.values = np.unique(values)
+        gaps = np.diff(self.values) > tol * (1.0 + np.abs(self.values[1:]))
+        self.rank = np.concatenate([[0], np.cumsum(gaps)]).astype(np.int64)
+        self.size = int(self.rank[-1]) + 2 if self.rank.size else 2
+
+    def of(self, x: np.ndarray) -> np.ndarray:
+        idx = np.clip(np.searchsorted(self.values, x), 0, self.values.size - 1)
+        return self.rank[idx]
+
+
+class _IntervalIndex:
+    """Intervals grouped by an integer key, asked "does a stored interval of the same key contain
+    this one?" for many at once. Entries are encoded as key * size + lo rank (sort key) and
+    key * size + hi rank; within sorted runs a running maximum of the latter answers the question
+    by one binary search. Runs merge like a binary counter, so adding is O(log n) amortised."""
+
+    def __init__(self):
+        self.runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+
+    @staticmethod
+    def _sorted(q: np.ndarray, h: np.ndarray):
+        order = np.lexsort((-h, q))
+        return order, q[order], h[order], np.maximum.accumulate(h[order])
+
+    def contained(self, q: np.ndarray, h: np.ndarray) -> np.ndarray:
+        out = np.zeros(q.size, bool)
+        for run_q, _, run_max in self.runs:
+            pos = np.searchsorted(run_q, q, side="right") - 1
+            ok = pos >= 0
+            out[ok] |= run_max[pos[ok]] >= h[ok]
+        return out
+
+    def add(self, q: np.ndarray, h: np.ndarray) -> None:
+        while self.runs and self.runs[-1][0].size <= 2 * q.size:
+            run_q, run_h, _ = self.runs.pop()
+            q, h = np.concatenate([run_q, q]), np.concatenate([run_h, h])
+        _, sq, sh, smax = self._sorted(q, h)
+        self.runs.append((sq, sh, smax))
+
+    def admit(self, q: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """Indices of the entries contained neither in a stored one nor in another new one (of
+        exact duplicates the first is kept); stores those."""
+        order, sq, sh, smax = self._sorted(q, h)
+        inside = np.zeros(q.size, bool)
+        inside[1:] = smax[:-1] >= sh[1:]
+        inside |= self.contained(sq, sh)
+        keep = order[~inside]
+        if keep.size:
+            self.add(q[keep], h[keep])
+        return np.sort(keep)
 
 
 def search_boxes(
@@ -92,151 +156,128 @@ def search_boxes(
         order = np.argsort(keys, kind="stable")
         uniq, first = np.unique(keys[order], return_index=True)
         by_key.append(dict(zip(uniq.tolist(), np.split(members[order], first[1:]), strict=True)))
-    # State arrays, one batch per depth; the frontier is always the last batch.
+    ranks = _Ranks(np.concatenate([blo.ravel(), bhi.ravel(), start]), tol)
+    visited = _IntervalIndex()
+    # State arrays, one batch per depth; the frontier's states are all in the last batch.
     st_lo = [start[None].copy()]
     st_hi = [start[None].copy()]
     st_pt = [np.ones((1, 3), bool)]
     st_box = [np.array([-1])]
     st_parent = [np.array([-1])]
     st_limb = [np.array([-1])]
-    visited: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    frontier = np.array([0])
+    first = 0  # global index of the last batch's first state
+    f_state = np.flatnonzero(start_liftable) * 0  # frontier half-states: (local state, limb)
+    f_lift = np.flatnonzero(start_liftable)
     count = 1
     depth = 0
     reached = np.zeros(n, bool)
+    t_tol = tol * (1 + np.abs(target))
+    same_foothold = np.abs(start - target) <= t_tol
 
-    while frontier.size and count < max_states:
+    def arrays(with_point: bool):
+        fields = (st_lo, st_hi, st_pt, st_box, st_parent, st_limb)
+        return [np.concatenate(x) for x in fields if with_point or x is not st_pt]
+
+    while f_state.size and count < max_states:
         flo, fhi, fpt, fbox = st_lo[-1], st_hi[-1], st_pt[-1], st_box[-1]
-        flift = np.where(fbox[:, None] >= 0, lift[np.maximum(fbox, 0)], start_liftable[None])
-        # Can T be entered from a frontier state? (Not by "moving" a limb that still stands on
-        # a start foothold equal to its target: that is no exchange at all.)
-        t_tol = tol * (1 + np.abs(target))
-        for a in range(3):
-            if not target_liftable[a]:
-                continue
-            ok = flift[:, a].copy()
-            if abs(start[a] - target[a]) <= t_tol[a]:
-                ok &= ~fpt[:, a]
-            for x in range(3):
-                if x == a:
-                    continue
-                inside = (flo[:, x] - t_tol[x] <= target[x]) & (target[x] <= fhi[:, x] + t_tol[x])
-                ok &= inside
-            hit = np.flatnonzero(ok)
-            if hit.size:
-                arrays = [
-                    np.concatenate(x) for x in (st_lo, st_hi, st_pt, st_box, st_parent, st_limb)
-                ]
-                path = _backtrack(*arrays, frontier[hit[0]], a)
-                return SearchResult(
-                    path,
-                    np.flatnonzero(reached),
-                    depth + 1,
-                    arrays[0],
-                    arrays[1],
-                    arrays[3],
-                    arrays[4],
-                    arrays[5],
-                )
-        depth += 1
-        new_lo, new_hi, new_pt, new_box, new_parent, new_limb = [], [], [], [], [], []
-        fwalls = np.where(fbox[:, None] >= 0, box_walls[np.maximum(fbox, 0)], start_walls[None])
-        for a in range(3):
-            others = [x for x in range(3) if x != a]
-            # Intervals on different walls never overlap: only cubes whose other two limbs are
-            # on the same walls as the state's can be compatible.
-            src_key = fwalls[:, others[0]] * n_walls + fwalls[:, others[1]]
-            sources = np.flatnonzero(flift[:, a])
-            for key in np.unique(src_key[sources]):
-                targets = by_key[a].get(int(key))
-                if targets is None:
-                    continue
-                tlo, thi = blo[targets], bhi[targets]
-                group = sources[src_key[sources] == key]
-                for c0 in range(0, group.size, _CHUNK):
-                    src = group[c0 : c0 + _CHUNK]
-                    ok = _compatible(flo[src], fhi[src], fpt[src], tlo, thi, others[0], min_width)
-                    ok &= _compatible(flo[src], fhi[src], fpt[src], tlo, thi, others[1], min_width)
-                    si, ti = np.nonzero(ok)
-                    if not si.size:
-                        continue
-                    lo = flo[src][si].copy()
-                    hi = fhi[src][si].copy()
-                    pt = fpt[src][si].copy()
-                    box_lo, box_hi = tlo[ti], thi[ti]
-                    lo = np.where(pt, lo, np.maximum(lo, box_lo))
-                    hi = np.where(pt, hi, np.minimum(hi, box_hi))
-                    lo[:, a], hi[:, a], pt[:, a] = box_lo[:, a], box_hi[:, a], False
-                    new_lo.append(lo)
-                    new_hi.append(hi)
-                    new_pt.append(pt)
-                    new_box.append(targets[ti])
-                    new_parent.append(frontier[src][si])
-                    new_limb.append(np.full(si.size, a))
-        if not new_lo:
-            break
-        lo, hi, pt = np.concatenate(new_lo), np.concatenate(new_hi), np.concatenate(new_pt)
-        bx, par, lb = np.concatenate(new_box), np.concatenate(new_parent), np.concatenate(new_limb)
-        keep = _undominated(visited, lo, hi, pt, bx, tol)
-        if not keep.size:
-            break
-        reached[bx[keep]] = True
-        first = count
-        st_lo.append(lo[keep])
-        st_hi.append(hi[keep])
-        st_pt.append(pt[keep])
-        st_box.append(bx[keep])
-        st_parent.append(par[keep])
-        st_limb.append(lb[keep])
-        count += keep.size
-        frontier = np.arange(first, count)
-    arrays = [np.concatenate(x) for x in (st_lo, st_hi, st_box, st_parent, st_limb)]
-    return SearchResult(None, np.flatnonzero(reached), depth, *arrays)
-
-
-def _containment(lo, hi, olo, ohi, tol) -> np.ndarray:
-    """(n, m) bool: box i (lo, hi) lies inside box j (olo, ohi)."""
-    return np.all(olo[None] <= lo[:, None] + tol, -1) & np.all(ohi[None] >= hi[:, None] - tol, -1)
-
-
-def _undominated(visited: dict, lo, hi, pt, bx, tol) -> np.ndarray:
-    """Indices of new states not contained in an earlier (or a larger new) state of the same box
-    and point pattern; records the kept ones in ``visited`` (key -> (lo, hi) arrays)."""
-    keys = bx.astype(np.int64) * 8 + pt @ np.array([1, 2, 4])
-    order = np.lexsort((-(hi - lo).sum(axis=1), keys))
-    sorted_keys = keys[order]
-    uniq, first, counts = np.unique(sorted_keys, return_index=True, return_counts=True)
-    seen = np.fromiter((int(k) in visited for k in uniq), bool, uniq.size)
-    # Most keys are new and hold one state: keep those without any comparison.
-    fast = (counts == 1) & ~seen
-    kept = [order[first[fast]]]
-    for k, idx in zip(uniq[fast].tolist(), order[first[fast]].tolist(), strict=True):
-        visited[k] = (lo[idx : idx + 1], hi[idx : idx + 1])
-    for g in np.flatnonzero(~fast):
-        key = int(uniq[g])
-        group = order[first[g] : first[g] + counts[g]]
-        glo, ghi = lo[group], hi[group]
-        alive = np.ones(group.size, bool)
-        old = visited.get(key)
-        if old is not None:
-            for c0 in range(0, group.size, _CHUNK):
-                sl = slice(c0, c0 + _CHUNK)
-                alive[sl] &= ~_containment(glo[sl], ghi[sl], old[0], old[1], tol).any(axis=1)
-        if group.size > 1:
-            # Largest first: drop a state inside an earlier one of this batch.
-            idx = np.flatnonzero(alive)
-            inside = _containment(glo[idx], ghi[idx], glo[idx], ghi[idx], tol)
-            alive[idx[np.tril(inside, k=-1).any(axis=1)]] = False
-        chosen = np.flatnonzero(alive)
-        if chosen.size:
-            kept.append(group[chosen])
-            new = (glo[chosen], ghi[chosen])
-            visited[key] = (
-                new
-                if old is None
-                else (np.concatenate([old[0], new[0]]), np.concatenate([old[1], new[1]]))
+        # Can T be entered from a frontier half-state? (Not by "moving" a limb that still stands
+        # on a start foothold equal to its target: that is no exchange at all.)
+        ok = target_liftable[f_lift] & ~(fpt[f_state, f_lift] & same_foothold[f_lift])
+        for x in range(3):
+            inside = (flo[f_state, x] - t_tol[x] <= target[x]) & (
+                target[x] <= fhi[f_state, x] + t_tol[x]
             )
-    return np.sort(np.concatenate(kept))
+            ok &= inside | (f_lift == x)
+        hit = np.flatnonzero(ok)
+        if hit.size:
+            full = arrays(with_point=True)
+            path = _backtrack(*full, first + f_state[hit[0]], int(f_lift[hit[0]]))
+            return SearchResult(
+                path, np.flatnonzero(reached), depth + 1, *(full[i] for i in (0, 1, 3, 4, 5))
+            )
+        depth += 1
+        children = _expand(
+            flo, fhi, fpt, fbox, f_state, f_lift, blo, bhi, box_walls, start_walls, n_walls,
+            by_key, min_width,
+        )
+        if children is None:
+            break
+        lo, hi, pt, bx, src, lb = children
+        # Each child's half-states: lift one of the two limbs it did not just place.
+        c_idx, c_lift, c_third = [], [], []
+        for e in range(3):
+            for x in range(3):
+                if x == e:
+                    continue
+                sel = np.flatnonzero((lb == e) & lift[bx, x])
+                c_idx.append(sel)
+                c_lift.append(np.full(sel.size, x))
+                c_third.append(np.full(sel.size, 3 - e - x))
+        c_idx, c_lift, c_third = (np.concatenate(v) for v in (c_idx, c_lift, c_third))
+        key = ((bx[c_idx] * 3 + c_lift) * 3 + c_third) * 4
+        key += pt[c_idx, c_third] * 2 + pt[c_idx, c_lift]
+        key *= ranks.size
+        admitted = visited.admit(
+            key + ranks.of(lo[c_idx, c_third]), key + ranks.of(hi[c_idx, c_third])
+        )
+        if not admitted.size:
+            break
+        kept_children, local = np.unique(c_idx[admitted], return_inverse=True)
+        reached[bx[kept_children]] = True
+        parent = first + src[kept_children]
+        first = count
+        st_lo.append(lo[kept_children])
+        st_hi.append(hi[kept_children])
+        st_pt.append(pt[kept_children])
+        st_box.append(bx[kept_children])
+        st_parent.append(parent)
+        st_limb.append(lb[kept_children])
+        count += kept_children.size
+        f_state, f_lift = local, c_lift[admitted]
+    full = arrays(with_point=False)
+    return SearchResult(None, np.flatnonzero(reached), depth, *full)
+
+
+def _expand(
+    flo, fhi, fpt, fbox, f_state, f_lift, blo, bhi, box_walls, start_walls, n_walls, by_key,
+    min_width,
+):
+    """Every compatible placement from the frontier half-states: the new states' intervals,
+    point flags, boxes, source (local) states and placed limbs, or None if there are none."""
+    fwalls = np.where(fbox[:, None] >= 0, box_walls[np.maximum(fbox, 0)], start_walls[None])
+    out = [[] for _ in range(6)]
+    for a in range(3):
+        others = [x for x in range(3) if x != a]
+        # Intervals on different walls never overlap: only cubes whose other two limbs are
+        # on the same walls as the state's can be compatible.
+        sources = np.unique(f_state[f_lift == a])
+        src_key = fwalls[sources, others[0]] * n_walls + fwalls[sources, others[1]]
+        for key in np.unique(src_key):
+            targets = by_key[a].get(int(key))
+            if targets is None:
+                continue
+            tlo, thi = blo[targets], bhi[targets]
+            group = sources[src_key == key]
+            for c0 in range(0, group.size, _CHUNK):
+                src = group[c0 : c0 + _CHUNK]
+                slo, shi, spt = flo[src], fhi[src], fpt[src]
+                ok = _compatible(slo, shi, spt, tlo, thi, others[0], min_width)
+                ok &= _compatible(slo, shi, spt, tlo, thi, others[1], min_width)
+                si, ti = np.nonzero(ok)
+                if not si.size:
+                    continue
+                lo, hi, pt = slo[si], shi[si], spt[si]
+                box_lo, box_hi = tlo[ti], thi[ti]
+                lo = np.where(pt, lo, np.maximum(lo, box_lo))
+                hi = np.where(pt, hi, np.minimum(hi, box_hi))
+                lo[:, a], hi[:, a], pt[:, a] = box_lo[:, a], box_hi[:, a], False
+                for bucket, value in zip(
+                    out, (lo, hi, pt, targets[ti], src[si], np.full(si.size, a)), strict=True
+                ):
+                    bucket.append(value)
+    if not out[0]:
+        return None
+    return tuple(np.concatenate(bucket) for bucket in out)
 
 
 def _backtrack(lo, hi, pt, box, parent, limb, last: int, final_limb: int) -> BoxPath:
