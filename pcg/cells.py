@@ -12,7 +12,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
+
+# The public highspy.Highs wrapper prints a banner on stdout when constructed; the core class with
+# output switched off before any other call prints nothing (stdout may carry a plan).
+from highspy._core import HighsModelStatus, _Highs
 
 from .constraints import EQUILIBRIUM_MARGIN, CellConstraints
 from .tunnel import Tunnel, segment_distances
@@ -73,8 +76,7 @@ def _set_lp(tunnel: Tunnel, cell: CellConstraints, orientation: int, radius: flo
         block[:, 3:] = -_OCTAGON
         a_ub.append(block)
         b_ub.append(radius - _OCTAGON @ base)
-    bounds = [(lo, hi) for lo, hi in zip(cell.lower, cell.upper, strict=True)] + [(None, None)] * 2
-    return np.concatenate(a_ub), np.concatenate(b_ub), bounds
+    return np.concatenate(a_ub), np.concatenate(b_ub)
 
 
 def _polygon_bounds(
@@ -117,20 +119,46 @@ def set_bounds(
         upper[limbs] = np.minimum(upper[limbs], box[1])
     if np.any(upper < lower):
         return None
-    a_ub, b_ub, _ = _set_lp(tunnel, cell, orientation, radius)
-    bounds = [(lo, hi) for lo, hi in zip(lower, upper, strict=True)] + [(None, None)] * 2
+    a_ub, b_ub = _set_lp(tunnel, cell, orientation, radius)
     # The reach disc bounds the set far more tightly than the polygons along long walls.
-    for axis in range(3):
-        for sign in (1.0, -1.0):
-            c = np.zeros(5)
-            c[axis] = sign
-            res = linprog(c, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs")
-            if res.status != 0:
-                return None
-            if sign > 0:
-                lower[axis] = max(lower[axis], res.x[axis])
-            else:
-                upper[axis] = min(upper[axis], res.x[axis])
+    box = _lp_box(a_ub, b_ub, lower, upper)
+    if box is None:
+        return None
+    lower, upper = np.maximum(lower, box[0]), np.minimum(upper, box[1])
     if np.any(upper < lower):
         return None
     return lower, upper
+
+
+def _lp_box(
+    a_ub: np.ndarray, b_ub: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Smallest and largest s_0, s_1, s_2 over {a_ub (s, z) <= b_ub, lower <= s <= upper}, or
+    None when that is empty: six objectives over one HiGHS model, each warm-started from the
+    last basis."""
+    n_rows, n_cols = a_ub.shape
+    highs = _Highs()
+    highs.setOptionValue("output_flag", False)
+    inf = highs.getInfinity()
+    highs.addVars(n_cols, np.r_[lower, [-inf] * (n_cols - 3)], np.r_[upper, [inf] * (n_cols - 3)])
+    highs.addRows(
+        n_rows,
+        np.full(n_rows, -inf),
+        b_ub,
+        a_ub.size,
+        np.arange(0, a_ub.size, n_cols, dtype=np.int32),
+        np.tile(np.arange(n_cols, dtype=np.int32), n_rows),
+        a_ub.ravel(),
+    )
+    columns = np.arange(n_cols, dtype=np.int32)
+    found = np.empty((2, 3))
+    for axis in range(3):
+        for side, sign in enumerate((1.0, -1.0)):
+            cost = np.zeros(n_cols)
+            cost[axis] = sign
+            highs.changeColsCost(n_cols, columns, cost)
+            highs.run()
+            if highs.getModelStatus() != HighsModelStatus.kOptimal:
+                return None
+            found[side, axis] = highs.getSolution().col_value[axis]
+    return found[0], found[1]

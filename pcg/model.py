@@ -30,7 +30,9 @@ class PlanOptions:
     max_subcubes, max_graph_edges : the full arrangement refuses to build more sub-cubes, or a
         graph with more edges, than this (compatible sub-cubes form cliques).
     max_grid_boxes : the automatic mode refuses to refine past this many boxes.
-    workers : processes used to solve cells in parallel (1 = in this process).
+    workers : processes to solve cells on: 0 = one per CPU, 1 = in this process. A pool is only
+        used for tunnels with enough candidate wall triples to pay for it (pcg.parallel), and
+        never when ``plan`` is given a mapper (that then gets ``workers`` * 4 work units).
     """
 
     min_segment_fraction: float = 0.01
@@ -38,7 +40,7 @@ class PlanOptions:
     max_subcubes: int = 1_000_000
     max_graph_edges: int = 5_000_000
     max_grid_boxes: int = 6_000_000
-    workers: int = 1
+    workers: int = 0
 
 
 @dataclass(frozen=True)

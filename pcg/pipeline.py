@@ -10,7 +10,7 @@ import numpy as np
 
 from . import auto
 from .cells import FeasibleSet, candidate_triples
-from .cubes import cubes_as_boxes
+from .cubes import cube_program, cubes_as_boxes
 from .diagnosis import diagnose
 from .fanout import chunked, expand, solve_triples
 from .gait import make_step, realise
@@ -23,6 +23,7 @@ from .model import (
     ProgressCallback,
     Stats,
 )
+from .parallel import forked_mapper, local_workers
 from .partition import count_subcubes, search_graph, subcube_graph, subcubes
 from .search import BoxPath, search_boxes
 from .validate import validate
@@ -51,7 +52,8 @@ def plan(
     arrangement is requested past its limit. A search that finds no gait returns
     status "no_path" with a diagnosis. ``mapper(fn, args_list) -> results`` runs the cell work
     units (pcg.fanout.solve_triples) elsewhere, e.g. on a process pool or a cluster; by default
-    they run here, in ``options.workers`` chunks.
+    they run on ``options.workers`` forked processes (0 = one per CPU) when the tunnel is large
+    enough (pcg.parallel), otherwise here.
     """
     report = progress or (lambda stage, fraction: None)
     stats = Stats(mode=str(problem.cubes_per_cell))
@@ -69,10 +71,20 @@ def plan(
     p = 1 if problem.cubes_per_cell == "auto" else int(problem.cubes_per_cell)
     t0 = time.perf_counter()
     triples = candidate_triples(tunnel, radius)
-    chunks = chunked(triples, max(1, problem.options.workers) * 4 if mapper else 1)
+    workers = max(1, problem.options.workers)
+    if mapper is None:
+        workers = local_workers(problem.options.workers, len(triples))
+        if workers > 1:
+            cube_program(p)  # compiled here once; the forked workers inherit it
+            mapper = forked_mapper(workers)
+    stats.detail["workers"] = workers if mapper else 1
+    chunks = chunked(triples, workers * 4 if mapper else 1)
     args = [(np.asarray(problem.walls, float), mu, radius, chunk, p) for chunk in chunks]
     results = mapper(solve_triples, args) if mapper else [solve_triples(*a) for a in args]
-    solutions = [sol for r in results for sol in r.solutions]
+    # In triple order, so that plans do not depend on how the units were split.
+    solutions = sorted(
+        (sol for r in results for sol in r.solutions), key=lambda s: (s.triple, s.orientation)
+    )
     sets, set_cubes = expand(tunnel, mu, solutions)
     elapsed = time.perf_counter() - t0
     # Split the wall-clock time by the share each stage had inside the work units.

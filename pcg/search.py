@@ -66,11 +66,13 @@ class SearchResult:
 
 def _compatible(lo, hi, point, blo, bhi, axis, min_width):
     """(F, N) bool: along ``axis``, state intervals (F,) vs box intervals (N,) compatible."""
-    s_lo, s_hi, s_pt = lo[:, None, axis], hi[:, None, axis], point[:, None, axis]
+    s_lo, s_hi = lo[:, None, axis], hi[:, None, axis]
     b_lo, b_hi = blo[None, :, axis], bhi[None, :, axis]
-    inside = (b_lo <= s_lo + 1e-12) & (s_lo <= b_hi + 1e-12)
     overlap = np.minimum(s_hi, b_hi) - np.maximum(s_lo, b_lo) >= min_width
-    return np.where(s_pt, inside, overlap)
+    if not point[:, axis].any():  # the usual case away from the start
+        return overlap
+    inside = (b_lo <= s_lo + 1e-12) & (s_lo <= b_hi + 1e-12)
+    return np.where(point[:, None, axis], inside, overlap)
 
 
 class _Ranks:
@@ -204,16 +206,12 @@ def search_boxes(
             break
         lo, hi, pt, bx, src, lb = children
         # Each child's half-states: lift one of the two limbs it did not just place.
-        c_idx, c_lift, c_third = [], [], []
-        for e in range(3):
-            for x in range(3):
-                if x == e:
-                    continue
-                sel = np.flatnonzero((lb == e) & lift[bx, x])
-                c_idx.append(sel)
-                c_lift.append(np.full(sel.size, x))
-                c_third.append(np.full(sel.size, 3 - e - x))
-        c_idx, c_lift, c_third = (np.concatenate(v) for v in (c_idx, c_lift, c_third))
+        both = np.arange(lb.size)
+        c_idx = np.concatenate([both, both])
+        c_lift = np.concatenate([(lb + 1) % 3, (lb + 2) % 3])
+        liftable = lift[bx[c_idx], c_lift]
+        c_idx, c_lift = c_idx[liftable], c_lift[liftable]
+        c_third = 3 - lb[c_idx] - c_lift
         key = ((bx[c_idx] * 3 + c_lift) * 3 + c_third) * 4
         key += pt[c_idx, c_third] * 2 + pt[c_idx, c_lift]
         key *= ranks.size
@@ -245,7 +243,7 @@ def _expand(
     """Every compatible placement from the frontier half-states: the new states' intervals,
     point flags, boxes, source (local) states and placed limbs, or None if there are none."""
     fwalls = np.where(fbox[:, None] >= 0, box_walls[np.maximum(fbox, 0)], start_walls[None])
-    out = [[] for _ in range(6)]
+    pairs_src, pairs_box, pairs_limb = [], [], []
     for a in range(3):
         others = [x for x in range(3) if x != a]
         # Intervals on different walls never overlap: only cubes whose other two limbs are
@@ -264,20 +262,21 @@ def _expand(
                 ok = _compatible(slo, shi, spt, tlo, thi, others[0], min_width)
                 ok &= _compatible(slo, shi, spt, tlo, thi, others[1], min_width)
                 si, ti = np.nonzero(ok)
-                if not si.size:
-                    continue
-                lo, hi, pt = slo[si], shi[si], spt[si]
-                box_lo, box_hi = tlo[ti], thi[ti]
-                lo = np.where(pt, lo, np.maximum(lo, box_lo))
-                hi = np.where(pt, hi, np.minimum(hi, box_hi))
-                lo[:, a], hi[:, a], pt[:, a] = box_lo[:, a], box_hi[:, a], False
-                for bucket, value in zip(
-                    out, (lo, hi, pt, targets[ti], src[si], np.full(si.size, a)), strict=True
-                ):
-                    bucket.append(value)
-    if not out[0]:
+                pairs_src.append(src[si])
+                pairs_box.append(targets[ti])
+                pairs_limb.append(np.full(si.size, a))
+    src = np.concatenate(pairs_src) if pairs_src else np.empty(0, int)
+    if not src.size:
         return None
-    return tuple(np.concatenate(bucket) for bucket in out)
+    box, limb = np.concatenate(pairs_box), np.concatenate(pairs_limb)
+    lo, hi, pt = flo[src], fhi[src], fpt[src]
+    box_lo, box_hi = blo[box], bhi[box]
+    lo = np.where(pt, lo, np.maximum(lo, box_lo))
+    hi = np.where(pt, hi, np.minimum(hi, box_hi))
+    rows = np.arange(src.size)
+    lo[rows, limb], hi[rows, limb] = box_lo[rows, limb], box_hi[rows, limb]
+    pt[rows, limb] = False
+    return lo, hi, pt, box, src, limb
 
 
 def _backtrack(lo, hi, pt, box, parent, limb, last: int, final_limb: int) -> BoxPath:

@@ -54,11 +54,14 @@ def check_limits(req: PlanRequest, limits: RequestLimits) -> None:
         )
 
 
-def request_to_input(req: PlanRequest, limits: RequestLimits | None = None) -> PlanInput:
+def request_to_input(
+    req: PlanRequest, limits: RequestLimits | None = None, workers: int = 1
+) -> PlanInput:
     """Convert a validated request into the planner's input.
 
     Returns a PlanInput whose ``walls`` is an (n, 2, 2) float array and ``start``/``target``
-    (3,) float arrays. Raises InvalidRequest when ``limits`` are exceeded (the geometry itself
+    (3,) float arrays. ``workers`` is PlanOptions.workers: the service keeps 1 (its jobs are its
+    unit of parallelism), the CLI passes its ``--workers``. Raises InvalidRequest when ``limits`` are exceeded (the geometry itself
     is validated by the planner).
     """
     limits = limits or RequestLimits()
@@ -70,7 +73,7 @@ def request_to_input(req: PlanRequest, limits: RequestLimits | None = None) -> P
         arrangement=req.arrangement,
         max_subcubes=limits.max_subcubes or defaults.max_subcubes,
         max_grid_boxes=limits.max_grid_boxes or defaults.max_grid_boxes,
-        workers=1,
+        workers=workers,
     )
     return PlanInput(
         walls=walls,

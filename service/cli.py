@@ -69,8 +69,9 @@ def load_request(path: str | None, example: str | None) -> dict[str, Any]:
     return data
 
 
-def plan_document(document: dict[str, Any]) -> Outcome:
-    """Validate and plan one request document (no files written)."""
+def plan_document(document: dict[str, Any], workers: int = 0) -> Outcome:
+    """Validate and plan one request document (no files written) with PlanOptions.workers =
+    ``workers`` (0: one process per CPU for large tunnels)."""
     from pcg.errors import InvalidRequest, PCGError
     from pcg.pipeline import plan
     from schemas.convert import output_to_result, request_to_input
@@ -79,7 +80,7 @@ def plan_document(document: dict[str, Any]) -> Outcome:
 
     started = time.perf_counter()
     try:
-        problem = request_to_input(PlanRequest.model_validate(document))
+        problem = request_to_input(PlanRequest.model_validate(document), workers=workers)
         output = plan(problem)
     except ValidationError as exc:
         errors = field_errors(exc)
@@ -101,7 +102,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         document = load_request(args.request, args.example)
     except UsageError as exc:
         return _fail(EXIT_INVALID, str(exc))
-    outcome = plan_document(document)
+    outcome = plan_document(document, args.workers)
     if outcome.result is None:
         return _fail(outcome.code, outcome.error)
     text = json.dumps(outcome.result, indent=args.indent, allow_nan=False)
@@ -125,7 +126,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     cases = []
     for name in args.files:
         try:
-            outcome = plan_document(load_request(name, None))
+            outcome = plan_document(load_request(name, None), args.workers)
         except UsageError as exc:
             outcome = Outcome(EXIT_INVALID, error=str(exc))
         cases.append((name, outcome))
@@ -237,6 +238,11 @@ def _fail(code: int, message: str) -> int:
     return code
 
 
+WORKERS_HELP = (
+    "processes to solve a large tunnel's cells on (default 0: one per CPU; 1: this process only)"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pcg", description="PCG foothold planner")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -248,11 +254,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mcap", metavar="PLAN.mcap", help="also write the MCAP archive")
     p.add_argument("--svg", metavar="PLAN.svg", help="also draw the plan")
     p.add_argument("--indent", type=int, default=None, help="pretty-print the JSON")
+    p.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
     p.set_defaults(func=cmd_plan)
 
     c = sub.add_parser("check", help="plan tunnel designs; exit 0 only if all are traversable")
     c.add_argument("files", nargs="+", metavar="FILE")
     c.add_argument("--junit", metavar="REPORT.xml", help="write a JUnit XML report")
+    c.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
     c.set_defaults(func=cmd_check)
 
     s = sub.add_parser("serve", help="run the HTTP service (settings also from PCG_* variables)")
