@@ -84,11 +84,18 @@ def run_plan(inp, mapper=None) -> dict:
         "counts": {k: int(getattr(s, k)) for k in COUNTS},
         "seconds": {k: float(v) for k, v in s.seconds.items()},
         "wall": wall,
+        "workers": int(s.detail.get("workers", 1)),
+        "work_unit_seconds": float(s.detail.get("work_unit_seconds", 0.0)),
     }
 
 
 def maxrss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+
+
+def children_maxrss_mb() -> float:
+    """The largest peak of any (forked cell worker) child process so far."""
+    return resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
 
 
 def canonical_sets(name: str):
@@ -121,7 +128,10 @@ def work_case(spec: dict) -> dict:
     warm(mode)
     inp = load_input(spec["example"], mode, **spec.get("options", {}))
     runs = [run_plan(inp) for _ in range(spec["repeats"])]
-    return {"runs": runs, "maxrss_mb": maxrss_mb()}
+    workers = max(r["workers"] for r in runs)
+    child = children_maxrss_mb() if workers > 1 else 0.0
+    # Forked workers share the parent's pages, so this sum over-counts: an upper bound.
+    return {"runs": runs, "maxrss_mb": maxrss_mb() + workers * child, "child_maxrss_mb": child}
 
 
 def work_cubeprog(spec: dict) -> dict:
@@ -339,60 +349,166 @@ def _tiny_call(p: int):
 
 
 def work_parallel(spec: dict) -> dict:
-    """4e: default in-process work units vs a spawn ProcessPoolExecutor with 2 workers.
+    """4e: cell work units in this process (workers = 1) vs the default (forked processes, one
+    per CPU, for tunnels this large). Records the wall time of the work-unit phase (cells +
+    cubes stages) and the units' own seconds summed: when the forked sum is about twice the
+    serial one, the workers were fighting for one free core."""
+    mode = spec["mode"]
+    warm(mode)
+    serial = run_plan(load_input(spec["example"], mode, workers=1))
+    default = run_plan(load_input(spec["example"], mode))
+    for r in (serial, default):
+        r["work_phase_s"] = r["seconds"]["cells"] + r["seconds"]["cubes"]
+    return {
+        "serial": serial,
+        "default": default,
+        "load": os.getloadavg(),
+        "maxrss_mb": maxrss_mb(),
+    }
 
-    Besides the stage seconds, records the wall time of the work-unit phase (all
-    pcg.fanout.solve_triples calls) and the sum of the units' own seconds: when the pool's sum
-    is about twice the in-process one, the two workers were fighting for one free core.
-    """
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+
+def work_series(spec: dict) -> dict:
+    """3b: winding tunnels of one family (pcg.examples.generate.winding_centre, seed 0) with
+    more and more walls, each planned in this warm process."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    import tunnels
+
+    from pcg.cells import candidate_triples
+    from pcg.examples.generate import winding_centre
+    from pcg.tunnel import build_tunnel
+    from schemas.convert import request_to_input
+    from schemas.request import PlanRequest
+
+    mode = spec["mode"]
+    warm(mode)
+    rows = []
+    for segments in spec["segments"]:
+        req = tunnels.corridor(*winding_centre(segments, seed=0), cubes_per_cell=mode)
+        if req is None:
+            rows.append({"segments": segments, "error": "no start or target posture"})
+            continue
+        inp = request_to_input(PlanRequest.model_validate(req), workers=spec["workers"])
+        runs = [run_plan(inp) for _ in range(spec["repeats"])]
+        best = median_run(runs)
+        best["walls"] = len(req["tunnel"]["walls"])
+        best["triples"] = len(candidate_triples(build_tunnel(inp.walls), inp.robot_radius))
+        best["segments"] = segments
+        rows.append(best)
+    return {"rows": rows, "maxrss_mb": maxrss_mb()}
+
+
+def _lp_box_linprog(a_ub, b_ub, lower, upper):
+    """The naive reach bounds: scipy.optimize.linprog from scratch for each of six objectives."""
+    import numpy as np
+    from scipy.optimize import linprog
+
+    bounds = [(lo, hi) for lo, hi in zip(lower, upper, strict=True)]
+    bounds += [(None, None)] * (a_ub.shape[1] - 3)
+    found = np.empty((2, 3))
+    for axis in range(3):
+        for side, sign in enumerate((1.0, -1.0)):
+            cost = np.zeros(a_ub.shape[1])
+            cost[axis] = sign
+            res = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs")
+            if res.status != 0:
+                return None
+            found[side, axis] = res.x[axis]
+    return found[0], found[1]
+
+
+def work_reach_lps(spec: dict) -> dict:
+    """4f: the reach-bound LPs of every set, via linprog per objective vs one HiGHS model."""
+    import numpy as np
+
+    import pcg.cells as cells
+    from pcg.constraints import cell_constraints
+    from pcg.tunnel import build_tunnel
+
+    inp = load_input(spec["example"], 5)
+    tunnel = build_tunnel(inp.walls)
+    radius, mu = inp.robot_radius, inp.friction
+    work = [
+        (cell_constraints(tunnel, t, mu), o)
+        for t in cells.candidate_triples(tunnel, radius)
+        for o in range(3)
+    ]
+    calls = []
+    project_lp = cells._lp_box
+
+    def counting(*a):
+        calls.append(1)
+        return project_lp(*a)
+
+    def run(lp_box):
+        cells._lp_box = lp_box
+        try:
+            t0 = time.perf_counter()
+            boxes = [cells.set_bounds(tunnel, cell, o, radius) for cell, o in work]
+            return time.perf_counter() - t0, boxes
+        finally:
+            cells._lp_box = project_lp
+
+    run(counting)
+    naive_s, naive = min((run(_lp_box_linprog) for _ in range(spec["repeats"])), key=lambda r: r[0])
+    project_s, project = min((run(project_lp) for _ in range(spec["repeats"])), key=lambda r: r[0])
+    same_empty = all((a is None) == (b is None) for a, b in zip(naive, project, strict=True))
+    diff = max(
+        (
+            float(np.max(np.abs(np.concatenate(a) - np.concatenate(b))))
+            for a, b in zip(naive, project, strict=True)
+            if a is not None and b is not None
+        ),
+        default=0.0,
+    )
+    return {
+        "sets_examined": len(work),
+        "lp_sets": len(calls),
+        "nonempty": sum(b is not None for b in project),
+        "naive_s": naive_s,
+        "project_s": project_s,
+        "same_emptiness": same_empty,
+        "max_bound_difference": diff,
+        "maxrss_mb": maxrss_mb(),
+    }
+
+
+def work_search(spec: dict) -> dict:
+    """4g: the previous 3-D state search (benchmarks/naive_search.py) vs pcg.search on the same
+    cubes (the literal lazy mode's search stage)."""
+    import naive_search
 
     import pcg.pipeline as pipeline
 
-    mode = spec["mode"]
-    p_cells = 1 if mode == "auto" else int(mode)
-    warm(mode)
-    phase = {}
+    captured = {}
+    project_search = pipeline.search_boxes
 
-    def units_seconds(results):
-        return float(sum(r.seconds_cells + r.seconds_cubes for r in results))
+    def capture(*a, **k):
+        captured["args"] = (a, k)
+        return project_search(*a, **k)
 
-    original = pipeline.solve_triples
-    calls = []
-
-    def timed_units(*a):
-        t0 = time.perf_counter()
-        r = original(*a)
-        calls.append((time.perf_counter() - t0, r))
-        return r
-
-    pipeline.solve_triples = timed_units
+    pipeline.search_boxes = capture
     try:
-        default = run_plan(load_input(spec["example"], mode))
+        pipeline.plan(load_input(spec["example"], spec["p"], workers=1))
     finally:
-        pipeline.solve_triples = original
-    default["work_phase_s"] = sum(t for t, _ in calls)
-    default["work_units_s"] = units_seconds([r for _, r in calls])
-    default["load_before"] = os.getloadavg()
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
-        fn, args = _tiny_call(p_cells)
-        list(pool.map(fn, *zip(*[args, args], strict=True)))  # one per worker, most likely
-        startup = time.perf_counter() - t0
-
-        def mapper(f, arglist):
-            t1 = time.perf_counter()
-            results = list(pool.map(f, *zip(*arglist, strict=True)))
-            phase["wall"] = time.perf_counter() - t1
-            phase["units"] = units_seconds(results)
-            return results
-
-        pooled = run_plan(load_input(spec["example"], mode, workers=2), mapper=mapper)
-    pooled["work_phase_s"] = phase.get("wall")
-    pooled["work_units_s"] = phase.get("units")
-    pooled["load_after"] = os.getloadavg()
-    return {"default": default, "pool": pooled, "pool_startup_s": startup, "maxrss_mb": maxrss_mb()}
+        pipeline.search_boxes = project_search
+    a, k = captured["args"]
+    project_runs, naive_runs = [], []
+    for _ in range(spec["repeats"]):
+        t0 = time.perf_counter()
+        found = project_search(*a, **k)
+        project_runs.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        naive_exchanges, naive_states = naive_search.naive_search(*a, **k)
+        naive_runs.append(time.perf_counter() - t0)
+    return {
+        "project_s": statistics.median(project_runs),
+        "naive_s": statistics.median(naive_runs),
+        "project_exchanges": None if found.path is None else len(found.path.limb),
+        "naive_exchanges": naive_exchanges,
+        "project_states": found.states,
+        "naive_states": naive_states,
+        "maxrss_mb": maxrss_mb(),
+    }
 
 
 WORKERS = {
@@ -402,6 +518,9 @@ WORKERS = {
     "symmetry": work_symmetry,
     "arrangement": work_arrangement,
     "parallel": work_parallel,
+    "reach_lps": work_reach_lps,
+    "series": work_series,
+    "search": work_search,
 }
 
 
@@ -460,7 +579,9 @@ def fmt(v, digits=3) -> str:
 
 def table(title: str, header: list[str], rows: list[list], notes: list[str] = ()) -> str:
     cells = [[fmt(c) for c in r] for r in rows]
-    widths = [max(len(h), *(len(r[i]) for r in cells if i < len(r))) for i, h in enumerate(header)]
+    widths = [
+        max([len(h), *(len(r[i]) for r in cells if i < len(r))]) for i, h in enumerate(header)
+    ]
     lines = [title, "=" * len(title)]
     lines.append("  ".join(h.rjust(w) for h, w in zip(header, widths, strict=True)))
     lines.append("  ".join("-" * w for w in widths))
@@ -497,6 +618,7 @@ def median_run(runs: list[dict]) -> dict:
         "wall": statistics.median(r["wall"] for r in runs),
         "repeats": len(runs),
         "stable": stable,
+        "workers": max(r.get("workers", 1) for r in runs),
     }
 
 
@@ -711,6 +833,68 @@ def section_scaling(args, data, out):
     ]
     emit(table("3. Scaling winding60 / paper", header, rows, notes), out)
     data["scaling"] = res
+    series_rows, series = [], {}
+    for mode, workers in ((10, 1), (10, 0), ("auto", 0)):
+        spec = {
+            "kind": "series",
+            "mode": mode,
+            "workers": workers,
+            "segments": [3, 6, 12, 24, 30],
+            "repeats": args.winding_repeat,
+        }
+        got = spawn(spec, args.timeout)
+        label = f"p={mode}, workers={workers or 'default'}"
+        series[label] = got
+        if not got["ok"]:
+            series_rows.append([label, "ERROR " + got["error"]])
+            continue
+        base = next((r for r in got["rows"] if "error" not in r), None)
+        for r in got["rows"]:
+            if "error" in r:
+                series_rows.append([label, r["segments"] * 2, "ERROR " + r["error"]])
+                continue
+            total = r["seconds"]["total"]
+            series_rows.append(
+                [
+                    label,
+                    r["walls"],
+                    r["triples"],
+                    r["counts"]["convex_sets"],
+                    r["workers"],
+                    r["status"],
+                    r["exchanges"],
+                    total,
+                    1000 * total / r["walls"],
+                    ratio(total, base["seconds"]["total"]),
+                    ratio(r["walls"], base["walls"]),
+                ]
+            )
+    data["scaling_series"] = series
+    emit(
+        table(
+            "3b. Scaling within one family: winding tunnels of 6 to 60 walls",
+            [
+                "mode",
+                "walls",
+                "triples",
+                "sets",
+                "workers",
+                "status",
+                "exch",
+                "total_s",
+                "ms_per_wall",
+                "x time",
+                "x walls",
+            ],
+            series_rows,
+            [
+                "Corridors along pcg.examples.generate.winding_centre(k, seed=0), k = 3 ... 30",
+                "segments, start and target as in tests/tunnels.corridor; one warm process per",
+                "mode. x = / the 6-wall tunnel. 'sets' = convex sets (all limb permutations).",
+            ],
+        ),
+        out,
+    )
 
 
 def section_naive(args, data, out):
@@ -973,53 +1157,131 @@ def section_naive(args, data, out):
         if not res["ok"]:
             rows.append([f"p={mode}", "ERROR " + res["error"]])
             continue
-        d, q = res["default"], res["pool"]
+        d, q = res["serial"], res["default"]
         res["ratio_total"] = ratio(q["seconds"]["total"], d["seconds"]["total"])
         res["ratio_work_phase"] = ratio(q["work_phase_s"], d["work_phase_s"])
-        same = d["exchanges"] == q["exchanges"]
-        for name, r in (("in-process (default)", d), ("process pool, 2 spawn", q)):
+        for name, r in (("in this process", d), ("forked (default)", q)):
             rows.append(
                 [
                     f"p={mode}",
                     name,
+                    r["workers"],
                     r["status"],
                     r["exchanges"],
                     r["work_phase_s"],
-                    r["work_units_s"],
+                    r["work_unit_seconds"],
                     r["seconds"]["total"],
                     ratio(r["work_phase_s"], d["work_phase_s"]),
                     ratio(r["seconds"]["total"], d["seconds"]["total"]),
                 ]
             )
-        if not same:
+        if d["exchanges"] != q["exchanges"]:
             rows.append([f"p={mode}", "EXCHANGES DIFFER"])
     notes = [
-        "winding60, one run each, in one warm process; pool start-up and warm-up excluded",
-        "(started and given one tiny work unit per worker first). work_wall = wall time of",
-        "all cell work units (pcg.fanout.solve_triples: cells + cube programs), the part the",
-        "pool parallelises; unit_sum = the units' own seconds summed (a pool unit_sum well",
-        "above the in-process one means the workers shared a core). x = pool / default.",
+        "winding60, one run each, in one warm process. workers = 1 vs the default (one",
+        "forked process per CPU for tunnels with enough wall triples; pool start-up",
+        "included). work_s = cells + cubes stages (the cell work units, the part that runs",
+        "in parallel); unit_sum = the units' own seconds summed (a forked unit_sum well",
+        "above the serial one means the workers shared a core). x = / in-process.",
         f"Load average at the start of the run: {data_load(args)}.",
     ]
-    if par:
-        startups = [r.get("pool_startup_s") for r in par.values() if r.get("ok")]
-        if startups:
-            notes.append("Pool start-up + warm-up: " + ", ".join(f"{s:.2f} s" for s in startups))
     if args.quick:
         notes.append("--quick: p=10 skipped.")
     emit(
         table(
-            "4e. Parallel cells: in-process vs ProcessPoolExecutor (winding60)",
+            "4e. Parallel cells: in this process vs forked workers (winding60)",
             [
                 "mode",
                 "path",
+                "workers",
                 "status",
                 "exch",
-                "work_wall_s",
+                "work_s",
                 "unit_sum_s",
                 "total_s",
                 "x work",
                 "x total",
+            ],
+            rows,
+            notes,
+        ),
+        out,
+    )
+    # 4f
+    res = spawn({"kind": "reach_lps", "example": "winding60", "repeats": args.repeat}, args.timeout)
+    naive["reach_lps"] = res
+    if res["ok"]:
+        res["speedup"] = ratio(res["naive_s"], res["project_s"])
+        rows = [
+            ["scipy linprog per objective", res["naive_s"], 1.0],
+            [
+                "one HiGHS model, 6 objectives",
+                res["project_s"],
+                ratio(res["project_s"], res["naive_s"]),
+            ],
+        ]
+        notes = [
+            f"set_bounds on all {res['sets_examined']} sets of winding60's candidate triples;",
+            f"{res['lp_sets']} pass the polygon tests and get the six reach-bound LPs,",
+            f"{res['nonempty']} are non-empty. naive / project = {res['speedup']:.1f}x (best of",
+            f"{args.repeat}). Same emptiness: {fmt(res['same_emptiness'])}; largest bound",
+            f"difference {res['max_bound_difference']:.2e}.",
+        ]
+    else:
+        rows, notes = [["ERROR " + res["error"]]], []
+    emit(
+        table(
+            "4f. Reach-bound LPs: linprog vs one HiGHS model (winding60)",
+            ["path", "seconds", "x naive"],
+            rows,
+            notes,
+        ),
+        out,
+    )
+    # 4g
+    rows, searches = [], {}
+    for name, p in (("bend", 10), ("winding60", 10)):
+        res = spawn(
+            {"kind": "search", "example": name, "p": p, "repeats": args.repeat}, args.timeout
+        )
+        searches[f"{name}/p={p}"] = res
+        if not res["ok"]:
+            rows.append([name, p, "ERROR " + res["error"]])
+            continue
+        res["speedup"] = ratio(res["naive_s"], res["project_s"])
+        rows.append(
+            [
+                name,
+                p,
+                res["naive_exchanges"],
+                res["project_exchanges"],
+                res["naive_states"],
+                res["project_states"],
+                res["naive_s"],
+                res["project_s"],
+                res["speedup"],
+            ]
+        )
+    naive["search"] = searches
+    notes = [
+        "The search stage alone on the same cubes (median of the repeats). naive = the",
+        "previous search (benchmarks/naive_search.py): whole 3-D states, every limb lifted,",
+        "dominance group by group; project = pcg.search: half-states, one-dimensional",
+        "dominance on integer ranks. x = naive_s / project_s.",
+    ]
+    emit(
+        table(
+            "4g. Search: 3-D states vs half-states",
+            [
+                "example",
+                "p",
+                "exch_naive",
+                "exch_project",
+                "states_naive",
+                "states_project",
+                "naive_s",
+                "project_s",
+                "x",
             ],
             rows,
             notes,

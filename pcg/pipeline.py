@@ -94,6 +94,7 @@ def plan(
     stats.seconds["cells"] = elapsed * share
     stats.seconds["cubes"] = elapsed * (1 - share)
     stats.detail["work_units"] = len(chunks)
+    stats.detail["work_unit_seconds"] = work_cells + work_cubes
     report("cells", 1.0)
     if problem.cubes_per_cell == "auto":
         result = auto.plan_auto(tunnel, sets, set_cubes, problem, info, stats, report)

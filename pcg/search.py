@@ -158,30 +158,40 @@ def search_boxes(
         order = np.argsort(keys, kind="stable")
         uniq, first = np.unique(keys[order], return_index=True)
         by_key.append(dict(zip(uniq.tolist(), np.split(members[order], first[1:]), strict=True)))
+    # Interval ends as integer ranks, carried beside the values: a cut-down interval's ends are
+    # ends of the intervals it was cut from, and ranks keep their order.
     ranks = _Ranks(np.concatenate([blo.ravel(), bhi.ravel(), start]), tol)
+    box_rlo, box_rhi = ranks.of(blo), ranks.of(bhi)
     visited = _IntervalIndex()
     # State arrays, one batch per depth; the frontier's states are all in the last batch.
-    st_lo = [start[None].copy()]
-    st_hi = [start[None].copy()]
-    st_pt = [np.ones((1, 3), bool)]
-    st_box = [np.array([-1])]
-    st_parent = [np.array([-1])]
-    st_limb = [np.array([-1])]
+    st = {
+        "lo": [start[None].copy()],
+        "hi": [start[None].copy()],
+        "rlo": [ranks.of(start)[None]],
+        "rhi": [ranks.of(start)[None]],
+        "pt": [np.ones((1, 3), bool)],
+        "box": [np.array([-1])],
+        "parent": [np.array([-1])],
+        "limb": [np.array([-1])],
+    }
     first = 0  # global index of the last batch's first state
-    f_state = np.flatnonzero(start_liftable) * 0  # frontier half-states: (local state, limb)
-    f_lift = np.flatnonzero(start_liftable)
+    f_lift = np.flatnonzero(start_liftable)  # frontier half-states: (local state, limb to lift)
+    f_state = np.zeros_like(f_lift)
     count = 1
     depth = 0
     reached = np.zeros(n, bool)
     t_tol = tol * (1 + np.abs(target))
     same_foothold = np.abs(start - target) <= t_tol
 
-    def arrays(with_point: bool):
-        fields = (st_lo, st_hi, st_pt, st_box, st_parent, st_limb)
-        return [np.concatenate(x) for x in fields if with_point or x is not st_pt]
+    def result(path: BoxPath | None, depth: int) -> SearchResult:
+        lo, hi, box, parent, limb = (
+            np.concatenate(st[k]) for k in ("lo", "hi", "box", "parent", "limb")
+        )
+        return SearchResult(path, np.flatnonzero(reached), depth, lo, hi, box, parent, limb)
 
     while f_state.size and count < max_states:
-        flo, fhi, fpt, fbox = st_lo[-1], st_hi[-1], st_pt[-1], st_box[-1]
+        flo, fhi, fpt, fbox = st["lo"][-1], st["hi"][-1], st["pt"][-1], st["box"][-1]
+        frlo, frhi = st["rlo"][-1], st["rhi"][-1]
         # Can T be entered from a frontier half-state? (Not by "moving" a limb that still stands
         # on a start foothold equal to its target: that is no exchange at all.)
         ok = target_liftable[f_lift] & ~(fpt[f_state, f_lift] & same_foothold[f_lift])
@@ -192,56 +202,113 @@ def search_boxes(
             ok &= inside | (f_lift == x)
         hit = np.flatnonzero(ok)
         if hit.size:
-            full = arrays(with_point=True)
-            path = _backtrack(*full, first + f_state[hit[0]], int(f_lift[hit[0]]))
-            return SearchResult(
-                path, np.flatnonzero(reached), depth + 1, *(full[i] for i in (0, 1, 3, 4, 5))
-            )
+            arrays = [np.concatenate(st[k]) for k in ("lo", "hi", "pt", "box", "parent", "limb")]
+            path = _backtrack(*arrays, first + f_state[hit[0]], int(f_lift[hit[0]]))
+            return result(path, depth + 1)
         depth += 1
-        children = _expand(
-            flo, fhi, fpt, fbox, f_state, f_lift, blo, bhi, box_walls, start_walls, n_walls,
-            by_key, min_width,
+        pairs = _expand(
+            flo,
+            fhi,
+            fpt,
+            fbox,
+            f_state,
+            f_lift,
+            blo,
+            bhi,
+            box_walls,
+            start_walls,
+            n_walls,
+            by_key,
+            min_width,
         )
-        if children is None:
+        if pairs is None:
             break
-        lo, hi, pt, bx, src, lb = children
-        # Each child's half-states: lift one of the two limbs it did not just place.
-        both = np.arange(lb.size)
-        c_idx = np.concatenate([both, both])
-        c_lift = np.concatenate([(lb + 1) % 3, (lb + 2) % 3])
-        liftable = lift[bx[c_idx], c_lift]
-        c_idx, c_lift = c_idx[liftable], c_lift[liftable]
-        c_third = 3 - lb[c_idx] - c_lift
-        key = ((bx[c_idx] * 3 + c_lift) * 3 + c_third) * 4
-        key += pt[c_idx, c_third] * 2 + pt[c_idx, c_lift]
-        key *= ranks.size
-        admitted = visited.admit(
-            key + ranks.of(lo[c_idx, c_third]), key + ranks.of(hi[c_idx, c_third])
+        src, box, placed = pairs
+        # A child's half-states lift one of the two limbs it did not just place, y, keeping the
+        # other one's interval (cut down to the new cube unless it is a start foothold).
+        size = src.size
+        pair = np.concatenate([np.arange(size), np.arange(size)])
+        lifted = np.concatenate([(placed + 1) % 3, (placed + 2) % 3])
+        third = np.concatenate([(placed + 2) % 3, (placed + 1) % 3])
+        liftable = lift[box[pair], lifted]
+        pair, lifted, third = pair[liftable], lifted[liftable], third[liftable]
+        s_of, b_of = src[pair], box[pair]
+        third_pt = fpt[s_of, third]
+        lo_rank = np.where(
+            third_pt, frlo[s_of, third], np.maximum(frlo[s_of, third], box_rlo[b_of, third])
         )
+        hi_rank = np.where(
+            third_pt, frhi[s_of, third], np.minimum(frhi[s_of, third], box_rhi[b_of, third])
+        )
+        key = ((b_of * 3 + lifted) * 3 + third) * 4 + third_pt * 2 + fpt[s_of, lifted]
+        key *= ranks.size
+        admitted = visited.admit(key + lo_rank, key + hi_rank)
         if not admitted.size:
             break
-        kept_children, local = np.unique(c_idx[admitted], return_inverse=True)
-        reached[bx[kept_children]] = True
-        parent = first + src[kept_children]
+        kept, local = np.unique(pair[admitted], return_inverse=True)
+        child = _children(
+            flo,
+            fhi,
+            frlo,
+            frhi,
+            fpt,
+            src[kept],
+            box[kept],
+            placed[kept],
+            blo,
+            bhi,
+            box_rlo,
+            box_rhi,
+        )
+        reached[box[kept]] = True
+        for name, value in child.items():
+            st[name].append(value)
+        st["box"].append(box[kept])
+        st["parent"].append(first + src[kept])
+        st["limb"].append(placed[kept])
         first = count
-        st_lo.append(lo[kept_children])
-        st_hi.append(hi[kept_children])
-        st_pt.append(pt[kept_children])
-        st_box.append(bx[kept_children])
-        st_parent.append(parent)
-        st_limb.append(lb[kept_children])
-        count += kept_children.size
-        f_state, f_lift = local, c_lift[admitted]
-    full = arrays(with_point=False)
-    return SearchResult(None, np.flatnonzero(reached), depth, *full)
+        count += kept.size
+        f_state, f_lift = local, lifted[admitted]
+    return result(None, depth)
+
+
+def _children(flo, fhi, frlo, frhi, fpt, src, box, placed, blo, bhi, box_rlo, box_rhi) -> dict:
+    """The new states' intervals (values and ranks) and point flags: the placed limb gets the
+    cube's interval, the others are cut down to the cube's unless they are start footholds."""
+    rows = np.arange(src.size)
+    pt = fpt[src]
+    out = {"pt": pt.copy()}
+    for name, state, cube, cut in (
+        ("lo", flo, blo, np.maximum),
+        ("hi", fhi, bhi, np.minimum),
+        ("rlo", frlo, box_rlo, np.maximum),
+        ("rhi", frhi, box_rhi, np.minimum),
+    ):
+        mine, theirs = state[src], cube[box]
+        value = np.where(pt, mine, cut(mine, theirs))
+        value[rows, placed] = theirs[rows, placed]
+        out[name] = value
+    out["pt"][rows, placed] = False
+    return out
 
 
 def _expand(
-    flo, fhi, fpt, fbox, f_state, f_lift, blo, bhi, box_walls, start_walls, n_walls, by_key,
+    flo,
+    fhi,
+    fpt,
+    fbox,
+    f_state,
+    f_lift,
+    blo,
+    bhi,
+    box_walls,
+    start_walls,
+    n_walls,
+    by_key,
     min_width,
 ):
-    """Every compatible placement from the frontier half-states: the new states' intervals,
-    point flags, boxes, source (local) states and placed limbs, or None if there are none."""
+    """Every compatible placement from the frontier half-states as (source local state, cube,
+    placed limb) arrays, or None if there are none."""
     fwalls = np.where(fbox[:, None] >= 0, box_walls[np.maximum(fbox, 0)], start_walls[None])
     pairs_src, pairs_box, pairs_limb = [], [], []
     for a in range(3):
@@ -265,18 +332,9 @@ def _expand(
                 pairs_src.append(src[si])
                 pairs_box.append(targets[ti])
                 pairs_limb.append(np.full(si.size, a))
-    src = np.concatenate(pairs_src) if pairs_src else np.empty(0, int)
-    if not src.size:
+    if not pairs_src or not sum(x.size for x in pairs_src):
         return None
-    box, limb = np.concatenate(pairs_box), np.concatenate(pairs_limb)
-    lo, hi, pt = flo[src], fhi[src], fpt[src]
-    box_lo, box_hi = blo[box], bhi[box]
-    lo = np.where(pt, lo, np.maximum(lo, box_lo))
-    hi = np.where(pt, hi, np.minimum(hi, box_hi))
-    rows = np.arange(src.size)
-    lo[rows, limb], hi[rows, limb] = box_lo[rows, limb], box_hi[rows, limb]
-    pt[rows, limb] = False
-    return lo, hi, pt, box, src, limb
+    return np.concatenate(pairs_src), np.concatenate(pairs_box), np.concatenate(pairs_limb)
 
 
 def _backtrack(lo, hi, pt, box, parent, limb, last: int, final_limb: int) -> BoxPath:

@@ -61,8 +61,8 @@ def request_to_input(
 
     Returns a PlanInput whose ``walls`` is an (n, 2, 2) float array and ``start``/``target``
     (3,) float arrays. ``workers`` is PlanOptions.workers: the service keeps 1 (its jobs are its
-    unit of parallelism), the CLI passes its ``--workers``. Raises InvalidRequest when ``limits`` are exceeded (the geometry itself
-    is validated by the planner).
+    unit of parallelism), the CLI passes its ``--workers``. Raises InvalidRequest when
+    ``limits`` are exceeded (the geometry itself is validated by the planner).
     """
     limits = limits or RequestLimits()
     check_limits(req, limits)

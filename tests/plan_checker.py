@@ -69,9 +69,17 @@ def wall_geometry(request: dict | WallGeometry) -> WallGeometry:
     tangents = vec / np.where(lengths > 0, lengths, 1.0)[:, None]
     normals = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
     offsets = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
-    return WallGeometry(starts, ends, tangents, normals, lengths, offsets,
-                        float(lengths.sum()), float(request["friction"]),
-                        float(request["robot_radius"]))
+    return WallGeometry(
+        starts,
+        ends,
+        tangents,
+        normals,
+        lengths,
+        offsets,
+        float(lengths.sum()),
+        float(request["friction"]),
+        float(request["robot_radius"]),
+    )
 
 
 def _wall_of0(g: WallGeometry, s) -> np.ndarray:
@@ -135,8 +143,9 @@ def enclosing_radius(points) -> np.ndarray:
     Right, obtuse or degenerate triangle: half the longest side; acute: the circumradius.
     """
     p = np.asarray(points, dtype=float)
-    sides2 = np.stack([np.sum((p[..., i, :] - p[..., j, :]) ** 2, -1)
-                       for i, j in ((1, 2), (0, 2), (0, 1))], -1)
+    sides2 = np.stack(
+        [np.sum((p[..., i, :] - p[..., j, :]) ** 2, -1) for i, j in ((1, 2), (0, 2), (0, 1))], -1
+    )
     longest2 = sides2.max(-1)
     not_acute = longest2 >= sides2.sum(-1) - longest2
     e1, e2 = p[..., 1, :] - p[..., 0, :], p[..., 2, :] - p[..., 0, :]
@@ -150,8 +159,9 @@ def _pairs0(g: WallGeometry, footholds, w0) -> np.ndarray:
     """Equilibrium of pairs (1,2), (1,3), (2,3): footholds, w0 (..., 3) -> (..., 3) bool."""
     p = _points0(g, footholds, w0)
     w0 = np.asarray(w0, dtype=int)
-    return np.stack([_pair_eq0(g, p[..., a, :], p[..., b, :], w0[..., a], w0[..., b])
-                     for a, b in PAIRS], -1)
+    return np.stack(
+        [_pair_eq0(g, p[..., a, :], p[..., b, :], w0[..., a], w0[..., b]) for a, b in PAIRS], -1
+    )
 
 
 def _reach0(g: WallGeometry, footholds, w0) -> np.ndarray:
@@ -208,8 +218,11 @@ def _parse_steps(g: WallGeometry, steps) -> tuple[tuple | None, list[str]]:
         for name, val in (("footholds", f), ("points", p), ("segments", seg)):
             if val is None:
                 v.append(f"step {k}: '{name}' missing or malformed")
-        good_walls = (isinstance(walls, list) and len(walls) == 3
-                      and all(type(w) is int and 1 <= w <= g.n for w in walls))
+        good_walls = (
+            isinstance(walls, list)
+            and len(walls) == 3
+            and all(type(w) is int and 1 <= w <= g.n for w in walls)
+        )
         if not good_walls:
             v.append(f"step {k}: 'walls' must be three wall numbers in 1..{g.n}, got {walls!r}")
         if not (moved is None or (type(moved) is int and 1 <= moved <= 3)):
@@ -237,8 +250,10 @@ def _check_step_geometry(g, k, f, p, w0, seg) -> list[str]:
         if not lo - exact <= f[a] <= hi + exact:
             v.append(f"step {k}: limb {a + 1} foothold {f[a]} outside its segment [{lo}, {hi}]")
         if lo < lo_w - exact or hi > hi_w + exact:
-            v.append(f"step {k}: limb {a + 1} segment [{lo}, {hi}] leaves wall {w0[a] + 1} "
-                     f"[{lo_w}, {hi_w}]")
+            v.append(
+                f"step {k}: limb {a + 1} segment [{lo}, {hi}] leaves wall {w0[a] + 1} "
+                f"[{lo_w}, {hi_w}]"
+            )
     return v
 
 
@@ -317,11 +332,14 @@ def check_plan(request: dict, plan: dict, min_segment: float = 0.0) -> list[str]
 
     moved = M.copy()  # the limb that really moved (declared one when that is ambiguous)
     for k in range(1, K):
-        changed = [a for a in range(3)
-                   if abs(F[k, a] - F[k - 1, a]) > tol or W[k, a] != W[k - 1, a]]
+        changed = [
+            a for a in range(3) if abs(F[k, a] - F[k - 1, a]) > tol or W[k, a] != W[k - 1, a]
+        ]
         if len(changed) != 1:
-            v.append(f"step {k}: exactly one foothold must change, limbs "
-                     f"{[a + 1 for a in changed]} changed")
+            v.append(
+                f"step {k}: exactly one foothold must change, limbs "
+                f"{[a + 1 for a in changed]} changed"
+            )
         if M[k] == -1:
             v.append(f"step {k}: moved_limb is null")
         elif len(changed) == 1 and changed[0] != M[k]:
@@ -335,13 +353,17 @@ def check_plan(request: dict, plan: dict, min_segment: float = 0.0) -> list[str]
         for kk in (k - 1, k):
             if not _pairs0(g, F[kk], W[kk])[pair]:
                 b, c = PAIRS[pair]
-                v.append(f"step {k}: lifting limb {a + 1} leaves limbs {b + 1},{c + 1} "
-                         f"unbraced at step {kk}'s footholds")
+                v.append(
+                    f"step {k}: lifting limb {a + 1} leaves limbs {b + 1},{c + 1} "
+                    f"unbraced at step {kk}'s footholds"
+                )
         for b in range(3):
             if b != a and (np.abs(S[k, b] - S[k - 1, b]).max() > exact or W[k, b] != W[k - 1, b]):
-                v.append(f"step {k}: limb {b + 1} did not move but its segment/wall changed "
-                         f"({S[k - 1, b].tolist()} on {W[k - 1, b] + 1} -> "
-                         f"{S[k, b].tolist()} on {W[k, b] + 1})")
+                v.append(
+                    f"step {k}: limb {b + 1} did not move but its segment/wall changed "
+                    f"({S[k - 1, b].tolist()} on {W[k - 1, b] + 1} -> "
+                    f"{S[k, b].tolist()} on {W[k, b] + 1})"
+                )
 
     v += _check_segments_kind(g, F, moved, S, min_segment)
     for k in range(K):
@@ -349,8 +371,9 @@ def check_plan(request: dict, plan: dict, min_segment: float = 0.0) -> list[str]
         if k >= 1 and moved[k] >= 0:
             needed.append((PAIR_EXCLUDING[moved[k]], f"limb {moved[k] + 1} is placed at step {k}"))
         if k + 1 < K and moved[k + 1] >= 0:
-            needed.append((PAIR_EXCLUDING[moved[k + 1]],
-                           f"limb {moved[k + 1] + 1} is lifted after step {k}"))
+            needed.append(
+                (PAIR_EXCLUDING[moved[k + 1]], f"limb {moved[k + 1] + 1} is lifted after step {k}")
+            )
         v += _check_box(g, k, W[k], S[k], needed)
     return v
 
@@ -369,11 +392,15 @@ def _check_segments_kind(g, F, M, S, min_segment: float) -> list[str]:
             if k < first or k >= last:
                 kind = "still at its start foothold" if k < first else "at its target foothold"
                 if hi - lo > exact or abs(lo - F[k, a]) > exact:
-                    v.append(f"step {k}: limb {a + 1} is {kind} but its segment [{lo}, {hi}] "
-                             f"is not the point [{F[k, a]}, {F[k, a]}]")
+                    v.append(
+                        f"step {k}: limb {a + 1} is {kind} but its segment [{lo}, {hi}] "
+                        f"is not the point [{F[k, a]}, {F[k, a]}]"
+                    )
             elif hi - lo < min_segment:
-                v.append(f"step {k}: limb {a + 1} segment width {hi - lo:.6g} < "
-                         f"min_segment {min_segment}")
+                v.append(
+                    f"step {k}: limb {a + 1} segment width {hi - lo:.6g} < "
+                    f"min_segment {min_segment}"
+                )
     return v
 
 
@@ -388,7 +415,17 @@ def assert_valid_plan(request: dict, plan: dict, min_segment: float = 0.0) -> No
 
 
 __all__ = [
-    "WallGeometry", "wall_geometry", "wall_of", "points_of", "pair_in_equilibrium",
-    "enclosing_radius", "posture_pairs", "is_reachable", "is_gait_feasible", "check_plan",
-    "assert_valid_plan", "PAIRS", "PAIR_EXCLUDING",
+    "WallGeometry",
+    "wall_geometry",
+    "wall_of",
+    "points_of",
+    "pair_in_equilibrium",
+    "enclosing_radius",
+    "posture_pairs",
+    "is_reachable",
+    "is_gait_feasible",
+    "check_plan",
+    "assert_valid_plan",
+    "PAIRS",
+    "PAIR_EXCLUDING",
 ]

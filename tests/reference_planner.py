@@ -76,6 +76,7 @@ def _axis_grids(g: WallGeometry, start, target, spacing: float):
 
 def _segment_distance(p0, p1, q0, q1) -> float:
     """Euclidean distance between 2-D segments p0p1 and q0q1."""
+
     def point_seg(x, a, b):
         ab = b - a
         den = float(ab @ ab)
@@ -89,8 +90,9 @@ def _segment_distance(p0, p1, q0, q1) -> float:
     o3, o4 = orient(q0, q1, p0), orient(q0, q1, p1)
     if o1 * o2 < 0 and o3 * o4 < 0:
         return 0.0
-    return min(point_seg(q0, p0, p1), point_seg(q1, p0, p1),
-               point_seg(p0, q0, q1), point_seg(p1, q0, q1))
+    return min(
+        point_seg(q0, p0, p1), point_seg(q1, p0, p1), point_seg(p0, q0, q1), point_seg(p1, q0, q1)
+    )
 
 
 def _triple_states(g, grids, gwalls, walls3):
@@ -194,16 +196,21 @@ def _search(request: dict, spacing: float) -> ReferenceResult:
     target = np.asarray(request["target"], dtype=float)
     w_start, w_target = _wall_of0(g, start), _wall_of0(g, target)
     if np.array_equal(start, target):
-        return ReferenceResult(0, start[None].copy(), w_start[None] + 1, 1,
-                               time.perf_counter() - t0)
+        return ReferenceResult(
+            0, start[None].copy(), w_start[None] + 1, 1, time.perf_counter() - t0
+        )
     grids, gwalls = _axis_grids(g, start, target, spacing)
     sizes = [gr.size for gr in grids]
 
     near = np.zeros((g.n, g.n), dtype=bool)
     for i in range(g.n):
         for j in range(g.n):
-            near[i, j] = (g.lengths[i] > 0 and g.lengths[j] > 0 and _segment_distance(
-                g.starts[i], g.ends[i], g.starts[j], g.ends[j]) <= 2.0 * g.R * (1.0 + 1e-9))
+            near[i, j] = (
+                g.lengths[i] > 0
+                and g.lengths[j] > 0
+                and _segment_distance(g.starts[i], g.ends[i], g.starts[j], g.ends[j])
+                <= 2.0 * g.R * (1.0 + 1e-9)
+            )
     all_idx, all_flags = [], []
     for i, j, k in np.argwhere(near[:, :, None] & near[:, None, :] & near[None, :, :]):
         found = _triple_states(g, grids, gwalls, (int(i), int(j), int(k)))
@@ -241,8 +248,7 @@ def _search(request: dict, spacing: float) -> ReferenceResult:
     ids = states[chain[::-1]]
     path = np.stack([grids[a][ids[:, a]] for a in range(3)], axis=1)
     walls = np.stack([gwalls[a][ids[:, a]] for a in range(3)], axis=1) + 1
-    return ReferenceResult(int(dist[t_id]), path, walls, states.shape[0],
-                           time.perf_counter() - t0)
+    return ReferenceResult(int(dist[t_id]), path, walls, states.shape[0], time.perf_counter() - t0)
 
 
 @functools.lru_cache(maxsize=32)
@@ -281,11 +287,22 @@ def path_to_plan(request: dict, path, walls=None) -> dict:
         if k:
             diff = np.nonzero(f[k] != f[k - 1])[0]
             moved = int(diff[0]) + 1 if diff.size else None
-        steps.append({"footholds": f[k].tolist(), "points": pts[k].tolist(),
-                      "walls": (w0[k] + 1).tolist(), "moved_limb": moved,
-                      "segments": [[float(s), float(s)] for s in f[k]]})
+        steps.append(
+            {
+                "footholds": f[k].tolist(),
+                "points": pts[k].tolist(),
+                "walls": (w0[k] + 1).tolist(),
+                "moved_limb": moved,
+                "segments": [[float(s), float(s)] for s in f[k]],
+            }
+        )
     return {"status": "found", "exchanges": len(steps) - 1, "steps": steps}
 
 
-__all__ = ["ReferenceResult", "reference_search", "reference_exchanges", "reference_plan",
-           "path_to_plan"]
+__all__ = [
+    "ReferenceResult",
+    "reference_search",
+    "reference_exchanges",
+    "reference_plan",
+    "path_to_plan",
+]

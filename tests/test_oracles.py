@@ -31,16 +31,26 @@ WIDE_WALLS = [{"start": [-50, 300], "end": [-50, 0]}, {"start": [50, 0], "end": 
 
 
 def request(walls, start, target) -> dict:
-    return {"tunnel": {"walls": walls}, "friction": MU, "robot_radius": R,
-            "start": start, "target": target}
+    return {
+        "tunnel": {"walls": walls},
+        "friction": MU,
+        "robot_radius": R,
+        "start": start,
+        "target": target,
+    }
 
 
 STRAIGHT = request(STRAIGHT_WALLS, [280, 310, 330], [30, 560, 580])
 
 
 def step(footholds, points, walls, moved, segments) -> dict:
-    return {"footholds": footholds, "points": points, "walls": walls, "moved_limb": moved,
-            "segments": segments}
+    return {
+        "footholds": footholds,
+        "points": points,
+        "walls": walls,
+        "moved_limb": moved,
+        "segments": segments,
+    }
 
 
 # Hand-checked 3-exchange gait, start (-40,20 | 40,10 40,30) -> target (-40,20 | 40,30 40,50).
@@ -48,16 +58,40 @@ def step(footholds, points, walls, moved, segments) -> dict:
 # (braced by 1-2: dy 15..25) to its target y 50; step 3 lifts limb 2 (1-3: dy 30) to target y 30.
 # Worst reach: (-40,20), (40,35), (40,50) is obtuse, radius 85.4 / 2 < 60.
 THREE_STEP_REQUEST = request(STRAIGHT_WALLS, [280, 310, 330], [280, 330, 350])
-THREE_STEP_PLAN = {"status": "found", "exchanges": 3, "steps": [
-    step([280, 310, 330], [[-40, 20], [40, 10], [40, 30]], [1, 2, 2], None,
-         [[280, 280], [310, 310], [330, 330]]),
-    step([280, 340, 330], [[-40, 20], [40, 40], [40, 30]], [1, 2, 2], 2,
-         [[280, 280], [335, 345], [330, 330]]),
-    step([280, 340, 350], [[-40, 20], [40, 40], [40, 50]], [1, 2, 2], 3,
-         [[280, 280], [335, 345], [350, 350]]),
-    step([280, 330, 350], [[-40, 20], [40, 30], [40, 50]], [1, 2, 2], 2,
-         [[280, 280], [330, 330], [350, 350]]),
-]}
+THREE_STEP_PLAN = {
+    "status": "found",
+    "exchanges": 3,
+    "steps": [
+        step(
+            [280, 310, 330],
+            [[-40, 20], [40, 10], [40, 30]],
+            [1, 2, 2],
+            None,
+            [[280, 280], [310, 310], [330, 330]],
+        ),
+        step(
+            [280, 340, 330],
+            [[-40, 20], [40, 40], [40, 30]],
+            [1, 2, 2],
+            2,
+            [[280, 280], [335, 345], [330, 330]],
+        ),
+        step(
+            [280, 340, 350],
+            [[-40, 20], [40, 40], [40, 50]],
+            [1, 2, 2],
+            3,
+            [[280, 280], [335, 345], [350, 350]],
+        ),
+        step(
+            [280, 330, 350],
+            [[-40, 20], [40, 30], [40, 50]],
+            [1, 2, 2],
+            2,
+            [[280, 280], [330, 330], [350, 350]],
+        ),
+    ],
+}
 
 
 def has(violations, *words) -> bool:
@@ -101,14 +135,16 @@ def test_two_limbs_on_one_wall_never_in_equilibrium():
 
 def test_enclosing_radius_exact_cases():
     side = 10.0
-    pts = np.array([
-        [[0, 0], [side, 0], [side / 2, side * math.sqrt(3) / 2]],  # equilateral: a / sqrt 3
-        [[0, 0], [6, 0], [0, 8]],  # right: half the hypotenuse
-        [[0, 0], [10, 0], [5, 1]],  # obtuse: half the longest side
-        [[0, 0], [3, 0], [7, 0]],  # collinear
-        [[1, 1], [1, 1], [1, 1]],  # coincident
-        [[-40, 20], [40, 10], [40, 30]],  # acute isosceles: a^2 / (2h) = 6500 / 160
-    ])
+    pts = np.array(
+        [
+            [[0, 0], [side, 0], [side / 2, side * math.sqrt(3) / 2]],  # equilateral: a / sqrt 3
+            [[0, 0], [6, 0], [0, 8]],  # right: half the hypotenuse
+            [[0, 0], [10, 0], [5, 1]],  # obtuse: half the longest side
+            [[0, 0], [3, 0], [7, 0]],  # collinear
+            [[1, 1], [1, 1], [1, 1]],  # coincident
+            [[-40, 20], [40, 10], [40, 30]],  # acute isosceles: a^2 / (2h) = 6500 / 160
+        ]
+    )
     want = [side / math.sqrt(3), 5.0, 5.0, 3.5, 0.0, 6500 / 160]
     np.testing.assert_allclose(enclosing_radius(pts), want, rtol=1e-12, atol=1e-12)
     assert enclosing_radius(pts.reshape(2, 3, 3, 2)).shape == (2, 3)
@@ -133,17 +169,27 @@ def test_triple_just_beyond_reach(radius, reachable):
 def test_checker_accepts_hand_built_plans():
     assert check_plan(THREE_STEP_REQUEST, THREE_STEP_PLAN) == []
     assert_valid_plan(THREE_STEP_REQUEST, THREE_STEP_PLAN, min_segment=10.0)
-    one = {"status": "found", "exchanges": 1, "steps": [
-        THREE_STEP_PLAN["steps"][0],
-        step([280, 310, 340], [[-40, 20], [40, 10], [40, 40]], [1, 2, 2], 3,
-             [[280, 280], [310, 310], [340, 340]]),
-    ]}
+    one = {
+        "status": "found",
+        "exchanges": 1,
+        "steps": [
+            THREE_STEP_PLAN["steps"][0],
+            step(
+                [280, 310, 340],
+                [[-40, 20], [40, 10], [40, 40]],
+                [1, 2, 2],
+                3,
+                [[280, 280], [310, 310], [340, 340]],
+            ),
+        ],
+    }
     assert check_plan(request(STRAIGHT_WALLS, [280, 310, 330], [280, 310, 340]), one) == []
 
 
 def test_checker_min_segment():
-    assert has(check_plan(THREE_STEP_REQUEST, THREE_STEP_PLAN, min_segment=10.5),
-               "limb 2", "min_segment")
+    assert has(
+        check_plan(THREE_STEP_REQUEST, THREE_STEP_PLAN, min_segment=10.5), "limb 2", "min_segment"
+    )
 
 
 def mutated(edit):
@@ -157,12 +203,14 @@ def test_checker_rejects_two_limbs_moved_in_one_step():
         steps[1]["footholds"][2] = 332
         steps[1]["points"][2] = [40, 32]
         steps[1]["segments"][2] = [332, 332]
+
     assert has(check_plan(THREE_STEP_REQUEST, mutated(edit)), "step 1", "exactly one foothold")
 
 
 def test_checker_rejects_wrong_moved_limb():
     def edit(steps):
         steps[1]["moved_limb"] = 3
+
     assert has(check_plan(THREE_STEP_REQUEST, mutated(edit)), "step 1", "moved_limb is 3")
 
 
@@ -170,12 +218,26 @@ def test_checker_rejects_step_out_of_reach():
     # Wide tunnel: (-50,100 | 50,55 50,110) has radius 55.1; moving limb 3 to (50,145) keeps both
     # pairs braced (dy 45 < 50) but the radius becomes (100^2 + 45^2) / 200 = 60.125 > 60.
     req = request(WIDE_WALLS, [200, 355, 410], [200, 355, 445])
-    plan = {"status": "found", "exchanges": 1, "steps": [
-        step([200, 355, 410], [[-50, 100], [50, 55], [50, 110]], [1, 2, 2], None,
-             [[200, 200], [355, 355], [410, 410]]),
-        step([200, 355, 445], [[-50, 100], [50, 55], [50, 145]], [1, 2, 2], 3,
-             [[200, 200], [355, 355], [445, 445]]),
-    ]}
+    plan = {
+        "status": "found",
+        "exchanges": 1,
+        "steps": [
+            step(
+                [200, 355, 410],
+                [[-50, 100], [50, 55], [50, 110]],
+                [1, 2, 2],
+                None,
+                [[200, 200], [355, 355], [410, 410]],
+            ),
+            step(
+                [200, 355, 445],
+                [[-50, 100], [50, 55], [50, 145]],
+                [1, 2, 2],
+                3,
+                [[200, 200], [355, 355], [445, 445]],
+            ),
+        ],
+    }
     v = check_plan(req, plan)
     assert has(v, "step 1", "out of reach")
     assert not has(v, "step 0")
@@ -187,6 +249,7 @@ def test_checker_rejects_infeasible_box_corner():
     def edit(steps):
         steps[1]["segments"][1] = [335, 365]
         steps[2]["segments"][1] = [335, 365]
+
     v = check_plan(THREE_STEP_REQUEST, mutated(edit))
     assert has(v, "step 1", "box corner", "365", "pair (1,2)")
     assert not has(v, "step 1", "box corner [280.0, 335.0")
@@ -195,11 +258,20 @@ def test_checker_rejects_infeasible_box_corner():
 def test_checker_rejects_unbraced_lift():
     # Lifting limb 1 leaves limbs 2 and 3 on the same wall: never braced.
     req = request(STRAIGHT_WALLS, [280, 310, 330], [270, 310, 330])
-    plan = {"status": "found", "exchanges": 1, "steps": [
-        THREE_STEP_PLAN["steps"][0],
-        step([270, 310, 330], [[-40, 30], [40, 10], [40, 30]], [1, 2, 2], 1,
-             [[270, 270], [310, 310], [330, 330]]),
-    ]}
+    plan = {
+        "status": "found",
+        "exchanges": 1,
+        "steps": [
+            THREE_STEP_PLAN["steps"][0],
+            step(
+                [270, 310, 330],
+                [[-40, 30], [40, 10], [40, 30]],
+                [1, 2, 2],
+                1,
+                [[270, 270], [310, 310], [330, 330]],
+            ),
+        ],
+    }
     assert has(check_plan(req, plan), "lifting limb 1", "unbraced")
 
 
@@ -217,8 +289,12 @@ def test_checker_rejects_wrong_start_and_bad_fields():
 
 def test_checker_no_path():
     assert check_plan(STRAIGHT, {"status": "no_path", "steps": [], "diagnosis": {"x": 1}}) == []
-    assert has(check_plan(STRAIGHT, {"status": "no_path", "steps": THREE_STEP_PLAN["steps"],
-                                     "diagnosis": {}}), "empty")
+    assert has(
+        check_plan(
+            STRAIGHT, {"status": "no_path", "steps": THREE_STEP_PLAN["steps"], "diagnosis": {}}
+        ),
+        "empty",
+    )
     assert has(check_plan(STRAIGHT, {"status": "no_path", "steps": []}), "diagnosis")
 
 
@@ -241,7 +317,7 @@ def naive_exchanges(req, grids):
         for a, pair in ((0, 2), (1, 1), (2, 0)):
             if pairs[x][pair]:
                 for v in range(len(grids[a])):
-                    y = x[:a] + (v,) + x[a + 1:]
+                    y = x[:a] + (v,) + x[a + 1 :]
                     if y not in dist and (feasible[y] or (y == t and t_ok)):
                         dist[y] = dist[x] + 1
                         queue.append(y)
@@ -264,15 +340,20 @@ def test_reference_straight_example_is_finite_and_checks():
 
 def test_reference_matches_naive_bfs_on_a_coarse_grid():
     # Same grid as the reference at spacing 12 (walls nudged inward by 1e-6 * length).
-    base = np.concatenate([np.linspace(0 + 3e-4, 300 - 3e-4, 26),
-                           np.linspace(300 + 3e-4, 600 - 3e-4, 26)])
-    grids = [np.unique(np.concatenate([base, [STRAIGHT["start"][a], STRAIGHT["target"][a]]]))
-             for a in range(3)]
+    base = np.concatenate(
+        [np.linspace(0 + 3e-4, 300 - 3e-4, 26), np.linspace(300 + 3e-4, 600 - 3e-4, 26)]
+    )
+    grids = [
+        np.unique(np.concatenate([base, [STRAIGHT["start"][a], STRAIGHT["target"][a]]]))
+        for a in range(3)
+    ]
     assert reference_exchanges(STRAIGHT, 12.0) == naive_exchanges(STRAIGHT, grids)
 
 
-GAP_WALLS = STRAIGHT_WALLS + [{"start": [-40, 800], "end": [-40, 500]},
-                              {"start": [40, 500], "end": [40, 800]}]
+GAP_WALLS = STRAIGHT_WALLS + [
+    {"start": [-40, 800], "end": [-40, 500]},
+    {"start": [40, 500], "end": [40, 800]},
+]
 
 
 def test_reference_unreachable_across_a_gap():

@@ -214,8 +214,9 @@ def straight_request(length: float, **extra: Any) -> dict[str, Any]:
 
 
 def slow_request() -> dict[str, Any]:
-    """A request that keeps a worker busy for well over ten seconds: the 60-wall winding
-    tunnel with the paper's p = 10 cubes (its implicit search alone takes several seconds)."""
+    """A request that keeps a worker busy for about ten seconds (several on a two-worker Dask
+    cluster): the 60-wall winding tunnel with p = 30 cubes per set, 288 cube programs of
+    about 25 ms each and a search of a few seconds."""
     request = example("winding60")
-    request["cubes_per_cell"] = 10
+    request["cubes_per_cell"] = 30
     return request
