@@ -353,10 +353,17 @@ def work_parallel(spec: dict) -> dict:
     per CPU, for tunnels this large). Records the wall time of the work-unit phase (cells +
     cubes stages) and the units' own seconds summed: when the forked sum is about twice the
     serial one, the workers were fighting for one free core."""
+    import pcg.parallel
+
     mode = spec["mode"]
     warm(mode)
-    serial = run_plan(load_input(spec["example"], mode, workers=1))
-    default = run_plan(load_input(spec["example"], mode))
+    if spec.get("force"):  # below the size where the planner would fork: what forking costs
+        pcg.parallel.PARALLEL_MIN_TRIPLES = 1
+    serial, default = [], []
+    for _ in range(spec["repeats"]):
+        serial.append(run_plan(load_input(spec["example"], mode, workers=1)))
+        default.append(run_plan(load_input(spec["example"], mode, workers=2)))
+    serial, default = (min(runs, key=lambda r: r["seconds"]["total"]) for runs in (serial, default))
     for r in (serial, default):
         r["work_phase_s"] = r["seconds"]["cells"] + r["seconds"]["cubes"]
     return {
@@ -1151,19 +1158,25 @@ def section_naive(args, data, out):
     # 4e
     rows, par = [], {}
     modes = ["auto"] if args.quick else [10, "auto"]
-    for mode in modes:
-        res = spawn({"kind": "parallel", "example": "winding60", "mode": mode}, args.timeout)
-        par[f"winding60/p={mode}"] = res
+    cases = [("winding60", mode, False, 1) for mode in modes]
+    cases += [
+        (name, mode, True, args.repeat) for name in ("paper", "bend") for mode in (10, "auto")
+    ]
+    for example, mode, force, repeats in cases:
+        spec = {"kind": "parallel", "example": example, "mode": mode, "force": force}
+        res = spawn({**spec, "repeats": repeats}, args.timeout)
+        label = f"{example} p={mode}" + (" (forced)" if force else "")
+        par[label] = res
         if not res["ok"]:
-            rows.append([f"p={mode}", "ERROR " + res["error"]])
+            rows.append([label, "ERROR " + res["error"]])
             continue
         d, q = res["serial"], res["default"]
         res["ratio_total"] = ratio(q["seconds"]["total"], d["seconds"]["total"])
         res["ratio_work_phase"] = ratio(q["work_phase_s"], d["work_phase_s"])
-        for name, r in (("in this process", d), ("forked (default)", q)):
+        for name, r in (("in this process", d), ("2 forked", q)):
             rows.append(
                 [
-                    f"p={mode}",
+                    label,
                     name,
                     r["workers"],
                     r["status"],
@@ -1176,22 +1189,25 @@ def section_naive(args, data, out):
                 ]
             )
         if d["exchanges"] != q["exchanges"]:
-            rows.append([f"p={mode}", "EXCHANGES DIFFER"])
+            rows.append([label, "EXCHANGES DIFFER"])
     notes = [
-        "winding60, one run each, in one warm process. workers = 1 vs the default (one",
-        "forked process per CPU for tunnels with enough wall triples; pool start-up",
-        "included). work_s = cells + cubes stages (the cell work units, the part that runs",
-        "in parallel); unit_sum = the units' own seconds summed (a forked unit_sum well",
-        "above the serial one means the workers shared a core). x = / in-process.",
+        "One warm process per row pair: PlanOptions(workers=1) vs workers=2 (forked, pool",
+        "start-up included); winding60 one run each, the others best of the repeats.",
+        "'(forced)' rows are below PARALLEL_MIN_TRIPLES (64), where the planner would not fork",
+        "by default; the threshold was lowered to 1 to measure what forking would do there.",
+        "work_s = cells + cubes stages (the cell work units, the part that runs in",
+        "parallel; in auto mode 'cubes' also holds the grid, which does not);",
+        "unit_sum = the units' own seconds summed (a forked unit_sum well above the serial",
+        "one means the workers shared a core). x = / in-process.",
         f"Load average at the start of the run: {data_load(args)}.",
     ]
     if args.quick:
         notes.append("--quick: p=10 skipped.")
     emit(
         table(
-            "4e. Parallel cells: in this process vs forked workers (winding60)",
+            "4e. Parallel cells: in this process vs forked workers",
             [
-                "mode",
+                "case",
                 "path",
                 "workers",
                 "status",

@@ -34,6 +34,13 @@ def local_workers(requested: int, n_triples: int) -> int:
     return max(1, min(wanted, n_triples // PARALLEL_MIN_TRIPLES))
 
 
+def process_context():
+    """Fork where it is available (workers start at once with everything imported), else
+    spawn."""
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+
 def forked_mapper(workers: int) -> Callable[[Callable, list[tuple]], list]:
     """A ``mapper`` for pcg.pipeline.plan running the work units on ``workers`` forked
     processes; results come back in order."""

@@ -14,6 +14,7 @@ import sys
 import time
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -123,18 +124,48 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    cases = []
-    for name in args.files:
-        try:
-            outcome = plan_document(load_request(name, None), args.workers)
-        except UsageError as exc:
-            outcome = Outcome(EXIT_INVALID, error=str(exc))
-        cases.append((name, outcome))
-        sys.stdout.write(_check_line(name, outcome) + "\n")
-        sys.stdout.flush()
+    names = list(args.files)
+    processes = check_processes(args.workers, len(names))
+    if processes > 1:
+        # Designs side by side, each planned in one process; lines keep the files' order.
+        from pcg.parallel import process_context
+
+        with ProcessPoolExecutor(processes, mp_context=process_context()) as pool:
+            outcomes = pool.map(check_one, names, [1] * len(names))
+            cases = _report(names, outcomes)
+    else:
+        cases = _report(names, (check_one(name, args.workers) for name in names))
     if args.junit:
         Path(args.junit).write_bytes(junit_xml(cases))
     return 0 if all(o.code == EXIT_FOUND for _, o in cases) else 1
+
+
+def check_processes(workers: int, designs: int) -> int:
+    """How many designs ``pcg check`` plans at once: ``workers`` (0 = one per CPU), at most one
+    per design. A single design is planned alone and fans its cells out instead."""
+    from pcg.parallel import available_cpus
+
+    wanted = available_cpus() if workers <= 0 else workers
+    return max(1, min(wanted, designs)) if designs > 1 else 1
+
+
+def check_one(name: str, workers: int) -> Outcome:
+    """Plan one design file for ``pcg check``; the outcome without the bulky pipeline output."""
+    try:
+        outcome = plan_document(load_request(name, None), workers)
+    except UsageError as exc:
+        return Outcome(EXIT_INVALID, error=str(exc))
+    outcome.request = outcome.output = None
+    return outcome
+
+
+def _report(names: list[str], outcomes) -> list[tuple[str, Outcome]]:
+    cases = []
+    for name, outcome in zip(names, outcomes, strict=True):
+        cases.append((name, outcome))
+        sys.stdout.write(_check_line(name, outcome) + "\n")
+        sys.stdout.flush()
+    return cases
 
 
 def _check_line(name: str, outcome: Outcome) -> str:
@@ -239,7 +270,8 @@ def _fail(code: int, message: str) -> int:
 
 
 WORKERS_HELP = (
-    "processes to solve a large tunnel's cells on (default 0: one per CPU; 1: this process only)"
+    "processes (default 0: one per CPU; 1: this process only): plan solves a large tunnel's "
+    "cells on them, check plans that many designs at once"
 )
 
 

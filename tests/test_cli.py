@@ -15,8 +15,9 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from plan_checker import assert_valid_plan  # noqa: E402
 
+from pcg.parallel import available_cpus  # noqa: E402
 from schemas.examples import example_names, load_example  # noqa: E402
-from service.cli import main  # noqa: E402
+from service.cli import check_processes, main  # noqa: E402
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -126,3 +127,24 @@ def test_check_with_junit(tmp_path, capsys):
     assert cases[str(broken)].find("error") is not None
 
     assert main(["check", str(good)]) == 0
+
+
+def test_check_plans_designs_side_by_side_with_the_same_verdicts(tmp_path, capsys):
+    designs = [
+        _write(tmp_path / f"d{k}.json", {**load_example(name), "cubes_per_cell": p})
+        for k, (name, p) in enumerate([("straight", 10), ("bend", 10), ("straight", 2)])
+    ]
+    names = [str(d) for d in designs]
+    assert check_processes(0, 3) == min(3, available_cpus()) and check_processes(4, 1) == 1
+    verdicts = {}
+    for workers in ("1", "2"):
+        assert main(["check", *names, "--workers", workers]) == 1
+        lines = capsys.readouterr().out.splitlines()
+        # Order of the files; everything but the planning time is the same.
+        assert [line.split(":")[0] for line in lines] == [
+            f"PASS {names[0]}",
+            f"PASS {names[1]}",
+            f"FAIL {names[2]}",
+        ]
+        verdicts[workers] = [line.rsplit(",", 1)[0] for line in lines]
+    assert verdicts["1"] == verdicts["2"]
