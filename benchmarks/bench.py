@@ -5,7 +5,8 @@ the naive paths the project replaced. Run from the repository root:
 
 Prints plain-text tables and writes the same data to benchmarks/results.json. Every case runs in
 its own subprocess (``--worker SPEC``), so a failing or hanging case is reported in its row and
-the run goes on, and each case's peak memory is that process's own ru_maxrss. See README.md.
+the run goes on; each case's peak memory is its process's ru_maxrss and the sampled
+proportional set size of it with its forked workers. See README.md.
 """
 
 from __future__ import annotations
@@ -128,10 +129,7 @@ def work_case(spec: dict) -> dict:
     warm(mode)
     inp = load_input(spec["example"], mode, **spec.get("options", {}))
     runs = [run_plan(inp) for _ in range(spec["repeats"])]
-    workers = max(r["workers"] for r in runs)
-    child = children_maxrss_mb() if workers > 1 else 0.0
-    # Forked workers share the parent's pages, so this sum over-counts: an upper bound.
-    return {"runs": runs, "maxrss_mb": maxrss_mb() + workers * child, "child_maxrss_mb": child}
+    return {"runs": runs, "maxrss_mb": maxrss_mb(), "child_maxrss_mb": children_maxrss_mb()}
 
 
 def work_cubeprog(spec: dict) -> dict:
@@ -546,23 +544,47 @@ def worker_main(spec_text: str) -> int:
 
 
 def spawn(spec: dict, timeout: float) -> dict:
-    """Run one worker in its own process; always return a dict (ok False on any failure)."""
+    """Run one worker in its own process; always return a dict (ok False on any failure).
+    While it runs, the proportional set size of its process tree (it and any forked cell
+    workers) is sampled every 50 ms: ``tree_pss_mb`` is the largest sum seen."""
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec)]
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     t0 = time.perf_counter()
-    try:
-        proc = subprocess.run(
-            cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
-        )
-    except subprocess.TimeoutExpired:
-        return {"ok": False, "error": f"timed out after {timeout:.0f} s"}
-    for line in reversed(proc.stdout.splitlines()):
+    peak_kb = 0
+    with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=out, stderr=err, text=True)
+        while proc.poll() is None:
+            if time.perf_counter() - t0 > timeout:
+                proc.kill()
+                proc.wait()
+                return {"ok": False, "error": f"timed out after {timeout:.0f} s"}
+            peak_kb = max(peak_kb, _tree_pss_kb(proc.pid))
+            time.sleep(0.05)
+        out.seek(0)
+        err.seek(0)
+        stdout, stderr = out.read(), err.read()
+    for line in reversed(stdout.splitlines()):
         if line.startswith(RESULT_TAG):
             result = json.loads(line[len(RESULT_TAG) :])
             result["process_s"] = time.perf_counter() - t0
+            result["tree_pss_mb"] = peak_kb / 1024.0
             return result
-    tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
+    tail = (stderr or stdout).strip().splitlines()[-3:]
     return {"ok": False, "error": f"exit {proc.returncode}: {' | '.join(tail)}"}
+
+
+def _tree_pss_kb(pid: int) -> int:
+    """Pss of a process and its descendants, in KiB (0 for processes already gone)."""
+    total = 0
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Pss:"):
+                total += int(line.split()[1])
+                break
+        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except OSError:
+        return total
+    return total + sum(_tree_pss_kb(int(child)) for child in children)
 
 
 # --------------------------------------------------------------------------------------------
@@ -666,6 +688,8 @@ def section_cases(args, data, out):
                 continue
             m = median_run(res["runs"])
             m["maxrss_mb"] = res["maxrss_mb"]
+            m["tree_pss_mb"] = res["tree_pss_mb"]
+            m["peak_mb"] = max(res["maxrss_mb"], res["tree_pss_mb"])
             m["runs"] = res["runs"]
             results[key] = m
             c, s = m["counts"], m["seconds"]
@@ -679,6 +703,7 @@ def section_cases(args, data, out):
                     *[s[k] for k in STAGES],
                     m["repeats"],
                     m["maxrss_mb"],
+                    m["tree_pss_mb"],
                 ]
             )
             print(f"  ... {key} done", file=sys.stderr, flush=True)
@@ -695,15 +720,17 @@ def section_cases(args, data, out):
         "edges",
         *[f"{k}_s" for k in STAGES],
         "runs",
-        "peak_MB",
+        "rss_MB",
+        "tree_MB",
     ]
     notes = [
         "Median seconds of `runs` warm in-process runs (each case in a fresh process, warmed by an",
         "untimed plan of `straight` in the same mode). Counts from stats; in auto mode 'cubes'",
         "and 'subcubes' are grid boxes and 'nodes'/'edges' the states of the implicit search;",
         "in lazy literal mode 'subcubes' is the counted size of the full arrangement and",
-        "'nodes'/'edges' the states the implicit search expanded. peak_MB = ru_maxrss of the",
-        "case's process (all its runs).",
+        "'nodes'/'edges' the states the implicit search expanded. rss_MB = ru_maxrss of the",
+        "case's process (all its runs); tree_MB = the largest proportional set size of it",
+        "and its forked cell workers together, sampled every 50 ms.",
     ]
     emit(table("1. Pipeline per example and mode", header, rows, notes), out)
     data["cases"] = results
@@ -816,9 +843,7 @@ def section_scaling(args, data, out):
             ]
         )
     peaks = [
-        cases[k]["maxrss_mb"]
-        for k in cases
-        if k.startswith("winding60/") and "maxrss_mb" in cases[k]
+        cases[k]["peak_mb"] for k in cases if k.startswith("winding60/") and "peak_mb" in cases[k]
     ]
     peak = max(peaks) if peaks else None
     res["winding60_peak_mb"] = peak
@@ -835,8 +860,8 @@ def section_scaling(args, data, out):
     header = ["mode", "winding60_s", "paper_s", "ratio", "target", ""]
     notes = [
         "winding60 is ten times the paper's tunnel length (60 walls vs 6); totals from",
-        "section 1 (stats.seconds.total). Peak memory: the largest ru_maxrss of the",
-        "winding60 case processes (p=5 is informational; no target).",
+        "section 1 (stats.seconds.total). Peak memory: the largest of the winding60 cases'",
+        "rss_MB and tree_MB (p=5 is informational; no time target).",
     ]
     emit(table("3. Scaling winding60 / paper", header, rows, notes), out)
     data["scaling"] = res

@@ -1,8 +1,8 @@
 """Cell work units on local processes, for tunnels large enough to pay for them.
 
 The pool is forked from the planning process after the cube program is compiled, so the workers
-start in milliseconds with everything imported and compiled; where fork is unavailable (or a
-single CPU is) the units run in this process. A pool lives for one plan.
+start in milliseconds with everything imported and compiled. Where fork is unavailable, or the
+process runs other threads, the units run in this process. A pool lives for one plan.
 """
 
 from __future__ import annotations
@@ -10,11 +10,13 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
+import threading
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 
-# Below this many candidate wall triples (about 5 ms of work each) a pool costs more than it
-# saves: forking and collecting results takes some 30-60 ms.
+# Fewer candidate wall triples than this per process are solved here: on the 30-triple paper
+# example two forked workers saved 15-17% (about 30 ms) at p = 10 and 0-3% in the automatic
+# mode (benchmarks/bench.py, section 4e); the pool pays clearly from about this size on.
 PARALLEL_MIN_TRIPLES = 64
 
 
@@ -27,9 +29,12 @@ def available_cpus() -> int:
 
 def local_workers(requested: int, n_triples: int) -> int:
     """Processes to solve ``n_triples`` candidate triples with: ``requested`` (0 = one per CPU),
-    capped so that each process gets at least PARALLEL_MIN_TRIPLES; 1 where fork is missing."""
+    capped so that each process gets at least PARALLEL_MIN_TRIPLES. 1 where fork is missing,
+    and in a process running other threads (forking those can deadlock the child)."""
     wanted = available_cpus() if requested <= 0 else requested
     if sys.platform != "linux" or "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    if threading.active_count() > 1:
         return 1
     return max(1, min(wanted, n_triples // PARALLEL_MIN_TRIPLES))
 
