@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pcg.search import _CHUNK, _backtrack, _compatible
+from pcg.search import _CHUNK, _backtrack, _compatible, index_cubes
 
 
 def naive_search(
@@ -27,15 +27,8 @@ def naive_search(
 ):
     """(exchanges or None, states kept)."""
     blo, bhi, lift = boxes.lower, boxes.upper, boxes.liftable
-    n_walls = int(max(box_walls.max(initial=0), start_walls.max())) + 1
-    by_key = []
-    for a in range(3):
-        others = [x for x in range(3) if x != a]
-        members = np.flatnonzero(lift[:, a])
-        keys = box_walls[members, others[0]] * n_walls + box_walls[members, others[1]]
-        order = np.argsort(keys, kind="stable")
-        uniq, first = np.unique(keys[order], return_index=True)
-        by_key.append(dict(zip(uniq.tolist(), np.split(members[order], first[1:]), strict=True)))
+    index = index_cubes(boxes, box_walls, start_walls, min_width)
+    by_key, n_walls = index.by_key, index.n_walls
     st = {"lo": [start[None].copy()], "hi": [start[None].copy()], "pt": [np.ones((1, 3), bool)]}
     st.update(box=[np.array([-1])], parent=[np.array([-1])], limb=[np.array([-1])])
     visited: dict = {}

@@ -75,6 +75,36 @@ def _compatible(lo, hi, point, blo, bhi, axis, min_width):
     return np.where(point[:, None, axis], inside, overlap)
 
 
+@dataclass(frozen=True)
+class CubeIndex:
+    """The cubes limbs are placed into, looked up by walls: ``by_key[a][key]`` lists the cubes
+    that let limb a be placed whose other two limbs are on the walls encoded by ``key``
+    (wall of the lower limb * n_walls + wall of the higher)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    walls: np.ndarray
+    start_walls: np.ndarray
+    n_walls: int
+    by_key: list[dict[int, np.ndarray]]
+    min_width: float
+
+
+def index_cubes(
+    boxes: Boxes, box_walls: np.ndarray, start_walls: np.ndarray, min_width: float
+) -> CubeIndex:
+    n_walls = int(max(box_walls.max(initial=0), start_walls.max())) + 1
+    by_key: list[dict[int, np.ndarray]] = []
+    for a in range(3):
+        others = [x for x in range(3) if x != a]
+        members = np.flatnonzero(boxes.liftable[:, a])
+        keys = box_walls[members, others[0]] * n_walls + box_walls[members, others[1]]
+        order = np.argsort(keys, kind="stable")
+        uniq, first = np.unique(keys[order], return_index=True)
+        by_key.append(dict(zip(uniq.tolist(), np.split(members[order], first[1:]), strict=True)))
+    return CubeIndex(boxes.lower, boxes.upper, box_walls, start_walls, n_walls, by_key, min_width)
+
+
 class _Ranks:
     """Integer ranks of interval ends; ends closer than ``tol`` share a rank."""
 
@@ -149,15 +179,7 @@ def search_boxes(
     """
     n = len(boxes)
     blo, bhi, lift = boxes.lower, boxes.upper, boxes.liftable
-    n_walls = int(max(box_walls.max(initial=0), start_walls.max())) + 1
-    by_key: list[dict[int, np.ndarray]] = []
-    for a in range(3):
-        others = [x for x in range(3) if x != a]
-        members = np.flatnonzero(lift[:, a])
-        keys = box_walls[members, others[0]] * n_walls + box_walls[members, others[1]]
-        order = np.argsort(keys, kind="stable")
-        uniq, first = np.unique(keys[order], return_index=True)
-        by_key.append(dict(zip(uniq.tolist(), np.split(members[order], first[1:]), strict=True)))
+    cubes = index_cubes(boxes, box_walls, start_walls, min_width)
     # Interval ends as integer ranks, carried beside the values: a cut-down interval's ends are
     # ends of the intervals it was cut from, and ranks keep their order.
     ranks = _Ranks(np.concatenate([blo.ravel(), bhi.ravel(), start]), tol)
@@ -183,11 +205,14 @@ def search_boxes(
     t_tol = tol * (1 + np.abs(target))
     same_foothold = np.abs(start - target) <= t_tol
 
-    def result(path: BoxPath | None, depth: int) -> SearchResult:
-        lo, hi, box, parent, limb = (
-            np.concatenate(st[k]) for k in ("lo", "hi", "box", "parent", "limb")
+    def result(depth: int, last: int | None = None, final_limb: int = -1) -> SearchResult:
+        """Every state kept, and the path ending with state ``last`` if T was reached."""
+        a = {k: np.concatenate(v) for k, v in st.items()}
+        fields = [a[k] for k in ("lo", "hi", "pt", "box", "parent", "limb")]
+        path = None if last is None else _backtrack(*fields, last, final_limb)
+        return SearchResult(
+            path, np.flatnonzero(reached), depth, a["lo"], a["hi"], a["box"], a["parent"], a["limb"]
         )
-        return SearchResult(path, np.flatnonzero(reached), depth, lo, hi, box, parent, limb)
 
     while f_state.size and count < max_states:
         flo, fhi, fpt, fbox = st["lo"][-1], st["hi"][-1], st["pt"][-1], st["box"][-1]
@@ -202,25 +227,9 @@ def search_boxes(
             ok &= inside | (f_lift == x)
         hit = np.flatnonzero(ok)
         if hit.size:
-            arrays = [np.concatenate(st[k]) for k in ("lo", "hi", "pt", "box", "parent", "limb")]
-            path = _backtrack(*arrays, first + f_state[hit[0]], int(f_lift[hit[0]]))
-            return result(path, depth + 1)
+            return result(depth + 1, first + int(f_state[hit[0]]), int(f_lift[hit[0]]))
         depth += 1
-        pairs = _expand(
-            flo,
-            fhi,
-            fpt,
-            fbox,
-            f_state,
-            f_lift,
-            blo,
-            bhi,
-            box_walls,
-            start_walls,
-            n_walls,
-            by_key,
-            min_width,
-        )
+        pairs = _expand(flo, fhi, fpt, fbox, f_state, f_lift, cubes)
         if pairs is None:
             break
         src, box, placed = pairs
@@ -269,7 +278,7 @@ def search_boxes(
         first = count
         count += kept.size
         f_state, f_lift = local, lifted[admitted]
-    return result(None, depth)
+    return result(depth)
 
 
 def _children(flo, fhi, frlo, frhi, fpt, src, box, placed, blo, bhi, box_rlo, box_rhi) -> dict:
@@ -292,24 +301,11 @@ def _children(flo, fhi, frlo, frhi, fpt, src, box, placed, blo, bhi, box_rlo, bo
     return out
 
 
-def _expand(
-    flo,
-    fhi,
-    fpt,
-    fbox,
-    f_state,
-    f_lift,
-    blo,
-    bhi,
-    box_walls,
-    start_walls,
-    n_walls,
-    by_key,
-    min_width,
-):
+def _expand(flo, fhi, fpt, fbox, f_state, f_lift, cubes: CubeIndex):
     """Every compatible placement from the frontier half-states as (source local state, cube,
     placed limb) arrays, or None if there are none."""
-    fwalls = np.where(fbox[:, None] >= 0, box_walls[np.maximum(fbox, 0)], start_walls[None])
+    fwalls = np.where(fbox[:, None] >= 0, cubes.walls[np.maximum(fbox, 0)], cubes.start_walls[None])
+    n_walls, min_width = cubes.n_walls, cubes.min_width
     pairs_src, pairs_box, pairs_limb = [], [], []
     for a in range(3):
         others = [x for x in range(3) if x != a]
@@ -318,10 +314,10 @@ def _expand(
         sources = np.unique(f_state[f_lift == a])
         src_key = fwalls[sources, others[0]] * n_walls + fwalls[sources, others[1]]
         for key in np.unique(src_key):
-            targets = by_key[a].get(int(key))
+            targets = cubes.by_key[a].get(int(key))
             if targets is None:
                 continue
-            tlo, thi = blo[targets], bhi[targets]
+            tlo, thi = cubes.lower[targets], cubes.upper[targets]
             group = sources[src_key == key]
             for c0 in range(0, group.size, _CHUNK):
                 src = group[c0 : c0 + _CHUNK]
