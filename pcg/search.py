@@ -64,22 +64,38 @@ class SearchResult:
         return int(self.box.shape[0])
 
 
-def _compatible(lo, hi, point, blo, bhi, axis, min_width):
-    """(F, N) bool: along ``axis``, state intervals (F,) vs box intervals (N,) compatible."""
-    s_lo, s_hi = lo[:, None, axis], hi[:, None, axis]
-    b_lo, b_hi = blo[None, :, axis], bhi[None, :, axis]
+def _fits(s_lo, s_hi, s_pt, b_lo, b_hi, min_width):
+    """Elementwise (broadcasting): state interval [s_lo, s_hi] compatible with box interval
+    [b_lo, b_hi]: an overlap of at least ``min_width``, or the point s_lo inside when s_pt."""
     overlap = np.minimum(s_hi, b_hi) - np.maximum(s_lo, b_lo) >= min_width
-    if not point[:, axis].any():  # the usual case away from the start
+    if not np.any(s_pt):  # the usual case away from the start
         return overlap
     inside = (b_lo <= s_lo + 1e-12) & (s_lo <= b_hi + 1e-12)
-    return np.where(point[:, None, axis], inside, overlap)
+    return np.where(s_pt, inside, overlap)
+
+
+def _compatible(lo, hi, point, blo, bhi, axis, min_width):
+    """(F, N) bool: along ``axis``, state intervals (F,) vs box intervals (N,) compatible."""
+    return _fits(
+        lo[:, None, axis],
+        hi[:, None, axis],
+        point[:, None, axis],
+        blo[None, :, axis],
+        bhi[None, :, axis],
+        min_width,
+    )
 
 
 @dataclass(frozen=True)
 class CubeIndex:
     """The cubes limbs are placed into, looked up by walls: ``by_key[a][key]`` lists the cubes
     that let limb a be placed whose other two limbs are on the walls encoded by ``key``
-    (wall of the lower limb * n_walls + wall of the higher)."""
+    (wall of the lower limb * n_walls + wall of the higher).
+
+    For a state in cube C entered by limb e, lifting limb a: its e-interval is all of C's, so
+    which cubes it can be compatible with along e does not depend on the state.
+    ``neighbours[offsets[k]:offsets[k + 1]]``, k = C * 9 + a * 3 + e, lists them: the cubes
+    of C's wall group for a whose e-interval overlaps C's by at least ``min_width``."""
 
     lower: np.ndarray
     upper: np.ndarray
@@ -88,6 +104,8 @@ class CubeIndex:
     n_walls: int
     by_key: list[dict[int, np.ndarray]]
     min_width: float
+    neighbours: np.ndarray
+    offsets: np.ndarray
 
 
 def index_cubes(
@@ -102,7 +120,41 @@ def index_cubes(
         order = np.argsort(keys, kind="stable")
         uniq, first = np.unique(keys[order], return_index=True)
         by_key.append(dict(zip(uniq.tolist(), np.split(members[order], first[1:]), strict=True)))
-    return CubeIndex(boxes.lower, boxes.upper, box_walls, start_walls, n_walls, by_key, min_width)
+    # A cube's wall group for limb a holds the cube itself, so sources and targets are one set.
+    combos, targets = [], []
+    for a in range(3):
+        for group in by_key[a].values():
+            lo, hi = boxes.lower[group], boxes.upper[group]
+            for e in (x for x in range(3) if x != a):
+                src = group[boxes.liftable[group, e]]
+                if not src.size:
+                    continue
+                ok = _fits(
+                    boxes.lower[src, e][:, None],
+                    boxes.upper[src, e][:, None],
+                    False,
+                    lo[None, :, e],
+                    hi[None, :, e],
+                    min_width,
+                )
+                si, ti = np.nonzero(ok)
+                combos.append(src[si] * 9 + a * 3 + e)
+                targets.append(group[ti])
+    combo = np.concatenate(combos) if combos else np.empty(0, int)
+    order = np.argsort(combo, kind="stable")
+    neighbours = np.concatenate(targets)[order] if targets else np.empty(0, int)
+    offsets = np.searchsorted(combo[order], np.arange(len(boxes) * 9 + 1))
+    return CubeIndex(
+        boxes.lower,
+        boxes.upper,
+        box_walls,
+        start_walls,
+        n_walls,
+        by_key,
+        min_width,
+        neighbours,
+        offsets,
+    )
 
 
 class _Ranks:
@@ -229,7 +281,11 @@ def search_boxes(
         if hit.size:
             return result(depth + 1, first + int(f_state[hit[0]]), int(f_lift[hit[0]]))
         depth += 1
-        pairs = _expand(flo, fhi, fpt, fbox, f_state, f_lift, cubes)
+        if fbox[0] < 0:  # S: nothing placed yet
+            pairs = _expand(flo, fhi, fpt, fbox, f_state, f_lift, cubes)
+        else:
+            flimb = st["limb"][-1]
+            pairs = _expand_placed(flo, fhi, fpt, fbox, flimb, f_state, f_lift, cubes)
         if pairs is None:
             break
         src, box, placed = pairs
@@ -331,6 +387,33 @@ def _expand(flo, fhi, fpt, fbox, f_state, f_lift, cubes: CubeIndex):
     if not pairs_src or not sum(x.size for x in pairs_src):
         return None
     return np.concatenate(pairs_src), np.concatenate(pairs_box), np.concatenate(pairs_limb)
+
+
+def _expand_placed(flo, fhi, fpt, fbox, flimb, f_state, f_lift, cubes: CubeIndex):
+    """As _expand, for half-states of states entered by a placement (all but S): the cubes
+    compatible along the entered limb come from the index, leaving one axis to test."""
+    entered = flimb[f_state]
+    combo = fbox[f_state] * 9 + f_lift * 3 + entered
+    first, count = cubes.offsets[combo], cubes.offsets[combo + 1] - cubes.offsets[combo]
+    total = int(count.sum())
+    if not total:
+        return None
+    src = np.repeat(f_state, count)
+    placed = np.repeat(f_lift, count)
+    third = np.repeat(3 - f_lift - entered, count)
+    slots = np.arange(total) - np.repeat(np.cumsum(count) - count, count) + np.repeat(first, count)
+    box = cubes.neighbours[slots]
+    ok = _fits(
+        flo[src, third],
+        fhi[src, third],
+        fpt[src, third],
+        cubes.lower[box, third],
+        cubes.upper[box, third],
+        cubes.min_width,
+    )
+    if not ok.any():
+        return None
+    return src[ok], box[ok], placed[ok]
 
 
 def _backtrack(lo, hi, pt, box, parent, limb, last: int, final_limb: int) -> BoxPath:
