@@ -139,6 +139,7 @@ def _lp_box(
     n_rows, n_cols = a_ub.shape
     highs = _Highs()
     highs.setOptionValue("output_flag", False)
+    highs.setOptionValue("presolve", "off")  # five columns: presolve costs more than it saves
     inf = highs.getInfinity()
     highs.addVars(n_cols, np.r_[lower, [-inf] * (n_cols - 3)], np.r_[upper, [inf] * (n_cols - 3)])
     highs.addRows(

@@ -65,10 +65,19 @@ class CellConstraints:
         return np.concatenate([self.pairs[others[0]], self.pairs[others[1]]])
 
 
-def cell_constraints(tunnel: Tunnel, walls: tuple[int, int, int], mu: float) -> CellConstraints:
+def cell_constraints(
+    tunnel: Tunnel, walls: tuple[int, int, int], mu: float, memo: dict | None = None
+) -> CellConstraints:
+    """The cell's constraints; ``memo`` (a dict kept by the caller for one tunnel and mu)
+    saves recomputing the rows of a wall pair that many cells share."""
     pairs = np.zeros((3, 4, 4))
     for pair, (l, m) in enumerate(PAIR_LIMBS):
-        rows = pair_rows(tunnel, walls[l], walls[m], mu)
+        key = (walls[l], walls[m])
+        rows = None if memo is None else memo.get(key)
+        if rows is None:
+            rows = pair_rows(tunnel, walls[l], walls[m], mu)
+            if memo is not None:
+                memo[key] = rows
         pairs[pair, :, l] = rows[:, 0]
         pairs[pair, :, m] = rows[:, 1]
         pairs[pair, :, 3] = rows[:, 2]

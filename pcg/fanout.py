@@ -45,9 +45,10 @@ def solve_triples(
     tunnel = build_tunnel(walls)
     solutions = []
     t_cells = t_cubes = 0.0
+    memo: dict = {}
     for triple in triples:
         t0 = time.perf_counter()
-        cell = cell_constraints(tunnel, triple, mu)
+        cell = cell_constraints(tunnel, triple, mu, memo)
         found = []
         for orientation in range(3):
             box = set_bounds(tunnel, cell, orientation, radius)
@@ -74,6 +75,7 @@ def expand(tunnel: Tunnel, mu: float, solutions: list[SetSolution]):
     sets: list[FeasibleSet] = []
     cubes: list[tuple[np.ndarray, np.ndarray]] = []
     cells: dict[tuple[int, int, int], object] = {}
+    memo: dict = {}
     for index, sol in enumerate(solutions):
         seen = set()
         for perm in itertools.permutations(range(3)):
@@ -83,7 +85,7 @@ def expand(tunnel: Tunnel, mu: float, solutions: list[SetSolution]):
                 continue
             seen.add((walls, orientation))
             if walls not in cells:
-                cells[walls] = cell_constraints(tunnel, walls, mu)
+                cells[walls] = cell_constraints(tunnel, walls, mu, memo)
             order = list(perm)
             sets.append(
                 FeasibleSet(
