@@ -14,10 +14,21 @@ import threading
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 
-# Fewer candidate wall triples than this per process are solved here: on the 30-triple paper
-# example two forked workers saved 15-17% (about 30 ms) at p = 10 and 0-3% in the automatic
-# mode (benchmarks/bench.py, section 4e); the pool pays clearly from about this size on.
-PARALLEL_MIN_TRIPLES = 64
+# Forking pays when it saves a perceptible tenth of a second or more: two workers save about
+# 40% of the work-unit time minus some 25 ms of pool start-up, so the estimated serial work has
+# to reach PARALLEL_MIN_WORK. The estimate per candidate wall triple, 2 ms + 0.4 ms per cube,
+# is fitted to benchmarks/bench.py on this machine (paper example: 2.5 ms at p = 1, 3.9 ms at
+# p = 5, 5.9 ms at p = 10). On the paper example at p = 10 (0.18 s of work) two forked workers
+# saved about 50 ms, so it stays in one process; winding60 (3 s) forks.
+PARALLEL_MIN_WORK = 0.3  # seconds
+WORK_PER_TRIPLE = 2.0e-3  # seconds
+WORK_PER_TRIPLE_AND_CUBE = 0.4e-3  # seconds
+
+
+def estimated_work(n_triples: int, p: int) -> float:
+    """Seconds the cell work units of ``n_triples`` candidate triples take in one process, for
+    p cubes per set."""
+    return n_triples * (WORK_PER_TRIPLE + WORK_PER_TRIPLE_AND_CUBE * p)
 
 
 def available_cpus() -> int:
@@ -27,16 +38,20 @@ def available_cpus() -> int:
         return os.cpu_count() or 1
 
 
-def local_workers(requested: int, n_triples: int) -> int:
-    """Processes to solve ``n_triples`` candidate triples with: ``requested`` (0 = one per CPU),
-    capped so that each process gets at least PARALLEL_MIN_TRIPLES. 1 where fork is missing,
-    and in a process running other threads (forking those can deadlock the child)."""
+def local_workers(requested: int, n_triples: int, p: int) -> int:
+    """Processes to solve ``n_triples`` candidate triples with p cubes per set: ``requested``
+    (0 = one per CPU), capped so that each gets at least half of PARALLEL_MIN_WORK; 1 below
+    PARALLEL_MIN_WORK, where fork is missing, and in a process running other threads (forking
+    those can deadlock the child)."""
     wanted = available_cpus() if requested <= 0 else requested
     if sys.platform != "linux" or "fork" not in multiprocessing.get_all_start_methods():
         return 1
     if threading.active_count() > 1:
         return 1
-    return max(1, min(wanted, n_triples // PARALLEL_MIN_TRIPLES))
+    work = estimated_work(n_triples, p)
+    if work < PARALLEL_MIN_WORK:
+        return 1
+    return max(1, min(wanted, int(work / (PARALLEL_MIN_WORK / 2))))
 
 
 def process_context():

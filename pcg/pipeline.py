@@ -73,7 +73,7 @@ def plan(
     triples = candidate_triples(tunnel, radius)
     workers = max(1, problem.options.workers)
     if mapper is None:
-        workers = local_workers(problem.options.workers, len(triples))
+        workers = local_workers(problem.options.workers, len(triples), p)
         if workers > 1:
             cube_program(p)  # compiled here once; the forked workers inherit it
             mapper = forked_mapper(workers)

@@ -11,7 +11,7 @@ from support import assert_checked, output_to_result, plan_checked, request_to_i
 from tunnels import GAP, STRAIGHT, STRAIGHT_WALLS, R, example, request, with_mode
 
 from pcg.errors import Cancelled
-from pcg.parallel import PARALLEL_MIN_TRIPLES, local_workers
+from pcg.parallel import PARALLEL_MIN_WORK, estimated_work, local_workers
 from pcg.pipeline import plan
 
 MODES = ["auto", 10]  # p = 5 loses the straight example's gait (pcg-notes.md)
@@ -153,5 +153,8 @@ def test_forked_workers_give_the_same_cubes_and_plan_as_one_process():
 def test_small_tunnels_are_solved_in_this_process():
     out = plan(request_to_input(with_mode(STRAIGHT, 5), workers=2))
     assert out.stats.detail["workers"] == 1
-    assert local_workers(0, PARALLEL_MIN_TRIPLES - 1) == 1
-    assert local_workers(3, 10 * PARALLEL_MIN_TRIPLES) == 3
+    below = int(PARALLEL_MIN_WORK / estimated_work(1, 10)) - 1
+    assert local_workers(0, below, 10) == 1
+    assert local_workers(3, 10 * below, 10) == 3
+    # More cubes per set make the same tunnel worth forking for.
+    assert local_workers(2, below, 64) == 2
