@@ -356,7 +356,7 @@ def work_parallel(spec: dict) -> dict:
     mode = spec["mode"]
     warm(mode)
     if spec.get("force"):  # below the size where the planner would fork: what forking costs
-        pcg.parallel.PARALLEL_MIN_WORK = 0.0
+        pcg.parallel.PARALLEL_MIN_WORK = 1e-9
     serial, default = [], []
     for _ in range(spec["repeats"]):
         serial.append(run_plan(load_input(spec["example"], mode, workers=1)))
@@ -1219,7 +1219,7 @@ def section_naive(args, data, out):
         "One warm process per row pair: PlanOptions(workers=1) vs workers=2 (forked, pool",
         "start-up included); winding60 one run each, the others best of the repeats.",
         "'(forced)' rows are below pcg.parallel.PARALLEL_MIN_WORK, where the planner would not",
-        "fork by default; it was set to 0 to measure what forking would do there.",
+        "fork by default; it was set to 1e-9 s to measure what forking would do there.",
         "work_s = cells + cubes stages (the cell work units, the part that runs in",
         "parallel; in auto mode 'cubes' also holds the grid, which does not);",
         "unit_sum = the units' own seconds summed (a forked unit_sum well above the serial",
