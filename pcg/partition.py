@@ -8,13 +8,16 @@ ProblemTooLarge.
 from __future__ import annotations
 
 import itertools
+from typing import TYPE_CHECKING
 
-import networkx as nx
 import numpy as np
 
 from .errors import ProblemTooLarge
 from .model import Boxes
 from .search import BoxPath
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 S_NODE, T_NODE = -1, -2
 
@@ -114,6 +117,9 @@ def subcube_graph(
             max_edges,
             "use the implicit search (arrangement 'lazy') or a smaller p",
         )
+    # Only the full arrangement needs networkx; importing it costs a CLI process 0.2 s.
+    import networkx as nx
+
     graph = nx.MultiGraph()
     graph.add_nodes_from(range(len(nodes)))
     for a in range(3):
