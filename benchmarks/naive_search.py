@@ -10,7 +10,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from pcg.search import _CHUNK, _backtrack, _compatible, index_cubes
+from pcg.search import _backtrack, _fits, index_cubes
+
+_CHUNK = 512
+
+
+def _compatible(lo, hi, point, blo, bhi, axis, min_width):
+    """(F, N) bool: along ``axis``, state intervals (F,) vs box intervals (N,) compatible."""
+    return _fits(
+        lo[:, None, axis],
+        hi[:, None, axis],
+        point[:, None, axis],
+        blo[None, :, axis],
+        bhi[None, :, axis],
+        min_width,
+    )
 
 
 def naive_search(

@@ -26,8 +26,6 @@ import numpy as np
 
 from .model import Boxes
 
-_CHUNK = 512
-
 
 @dataclass
 class BoxPath:
@@ -72,18 +70,6 @@ def _fits(s_lo, s_hi, s_pt, b_lo, b_hi, min_width):
         return overlap
     inside = (b_lo <= s_lo + 1e-12) & (s_lo <= b_hi + 1e-12)
     return np.where(s_pt, inside, overlap)
-
-
-def _compatible(lo, hi, point, blo, bhi, axis, min_width):
-    """(F, N) bool: along ``axis``, state intervals (F,) vs box intervals (N,) compatible."""
-    return _fits(
-        lo[:, None, axis],
-        hi[:, None, axis],
-        point[:, None, axis],
-        blo[None, :, axis],
-        bhi[None, :, axis],
-        min_width,
-    )
 
 
 @dataclass(frozen=True)
@@ -282,7 +268,7 @@ def search_boxes(
             return result(depth + 1, first + int(f_state[hit[0]]), int(f_lift[hit[0]]))
         depth += 1
         if fbox[0] < 0:  # S: nothing placed yet
-            pairs = _expand(flo, fhi, fpt, fbox, f_state, f_lift, cubes)
+            pairs = _expand_start(start, f_lift, cubes)
         else:
             flimb = st["limb"][-1]
             pairs = _expand_placed(flo, fhi, fpt, fbox, flimb, f_state, f_lift, cubes)
@@ -357,40 +343,32 @@ def _children(flo, fhi, frlo, frhi, fpt, src, box, placed, blo, bhi, box_rlo, bo
     return out
 
 
-def _expand(flo, fhi, fpt, fbox, f_state, f_lift, cubes: CubeIndex):
-    """Every compatible placement from the frontier half-states as (source local state, cube,
-    placed limb) arrays, or None if there are none."""
-    fwalls = np.where(fbox[:, None] >= 0, cubes.walls[np.maximum(fbox, 0)], cubes.start_walls[None])
-    n_walls, min_width = cubes.n_walls, cubes.min_width
-    pairs_src, pairs_box, pairs_limb = [], [], []
-    for a in range(3):
+def _expand_start(start: np.ndarray, f_lift: np.ndarray, cubes: CubeIndex):
+    """Every placement from S (one state, every limb on its start foothold) as (source local
+    state, cube, placed limb) arrays, or None if there are none: limb a into a cube on the
+    same walls for the other two limbs whose intervals hold their start footholds."""
+    pairs_box, pairs_limb = [], []
+    for a in f_lift.tolist():
         others = [x for x in range(3) if x != a]
-        # Intervals on different walls never overlap: only cubes whose other two limbs are
-        # on the same walls as the state's can be compatible.
-        sources = np.unique(f_state[f_lift == a])
-        src_key = fwalls[sources, others[0]] * n_walls + fwalls[sources, others[1]]
-        for key in np.unique(src_key):
-            targets = cubes.by_key[a].get(int(key))
-            if targets is None:
-                continue
-            tlo, thi = cubes.lower[targets], cubes.upper[targets]
-            group = sources[src_key == key]
-            for c0 in range(0, group.size, _CHUNK):
-                src = group[c0 : c0 + _CHUNK]
-                slo, shi, spt = flo[src], fhi[src], fpt[src]
-                ok = _compatible(slo, shi, spt, tlo, thi, others[0], min_width)
-                ok &= _compatible(slo, shi, spt, tlo, thi, others[1], min_width)
-                si, ti = np.nonzero(ok)
-                pairs_src.append(src[si])
-                pairs_box.append(targets[ti])
-                pairs_limb.append(np.full(si.size, a))
-    if not pairs_src or not sum(x.size for x in pairs_src):
+        walls = cubes.start_walls[others]
+        targets = cubes.by_key[a].get(int(walls[0] * cubes.n_walls + walls[1]))
+        if targets is None:
+            continue
+        ok = np.ones(targets.size, bool)
+        for x in others:
+            ok &= _fits(
+                start[x], start[x], True, cubes.lower[targets, x], cubes.upper[targets, x], 0
+            )
+        pairs_box.append(targets[ok])
+        pairs_limb.append(np.full(int(ok.sum()), a))
+    if not pairs_box or not sum(b.size for b in pairs_box):
         return None
-    return np.concatenate(pairs_src), np.concatenate(pairs_box), np.concatenate(pairs_limb)
+    box = np.concatenate(pairs_box)
+    return np.zeros(box.size, int), box, np.concatenate(pairs_limb)
 
 
 def _expand_placed(flo, fhi, fpt, fbox, flimb, f_state, f_lift, cubes: CubeIndex):
-    """As _expand, for half-states of states entered by a placement (all but S): the cubes
+    """As _expand_start, for half-states of states entered by a placement (all but S): the cubes
     compatible along the entered limb come from the index, leaving one axis to test."""
     entered = flimb[f_state]
     combo = fbox[f_state] * 9 + f_lift * 3 + entered
