@@ -112,12 +112,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(text + "\n")
     if args.mcap:
-        from service.archive import write_archive
+        from service.archive.writer import write_archive
 
         meta = {"written_by": "pcg plan", "planning_seconds": f"{outcome.seconds:.3f}"}
         write_archive(Path(args.mcap), document, outcome.output, outcome.result, meta)
     if args.svg:
-        from service.svg import render_plan_svg
+        from service.archive.svg import render_plan_svg
 
         Path(args.svg).write_text(render_plan_svg(document, outcome.result), encoding="utf-8")
     return outcome.code
@@ -228,7 +228,7 @@ def junit_xml(cases: Sequence[tuple[str, Outcome]]) -> bytes:
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from service.main import create_app
+    from service.api.app import create_app
     from service.settings import Settings
 
     overrides = {

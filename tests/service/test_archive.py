@@ -19,8 +19,8 @@ from pcg.pipeline import plan
 from schemas.convert import output_to_result, request_to_input
 from schemas.examples import load_example
 from schemas.request import PlanRequest
-from service.archive import ArchiveCorruptError, read_archive, validate_archive, write_archive
-from service.archive_schemas import (
+from service.archive.scenes import MAX_VIZ_CUBES
+from service.archive.schemas import (
     ALL_TOPICS,
     JSON_SCHEMAS,
     JSON_TOPICS,
@@ -35,8 +35,13 @@ from service.archive_schemas import (
     TOPIC_VIZ_TUNNEL,
     VIZ_TOPICS,
 )
-from service.archive_tables import graph_messages
-from service.archive_viz import MAX_VIZ_CUBES
+from service.archive.tables import graph_messages
+from service.archive.writer import (
+    ArchiveCorruptError,
+    read_archive,
+    validate_archive,
+    write_archive,
+)
 
 STEP_KEYS = ("footholds", "points", "walls", "moved_limb", "segments")
 

@@ -18,8 +18,8 @@ from pcg.pipeline import plan
 from schemas.convert import output_to_result, request_to_input
 from schemas.examples import load_example
 from schemas.request import PlanRequest
-from service.svg import render_plan_svg
-from service.view import render_view_html
+from service.archive.svg import render_plan_svg
+from service.archive.view import render_view_html
 
 SVG_NS = "{http://www.w3.org/2000/svg}"
 CHROMIUM = "/usr/bin/chromium"

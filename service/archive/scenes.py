@@ -34,7 +34,7 @@ from pcg.constraints import enclosing_centre
 from pcg.model import Boxes
 from pcg.tunnel import Tunnel
 
-from .archive_schemas import FRAME_ID, LIMB_COLORS, MAX_MESSAGE_BYTES
+from .schemas import FRAME_ID, LIMB_COLORS, MAX_MESSAGE_BYTES
 
 MAX_VIZ_CUBES = 50_000
 """Cube primitives shown in /viz/cspace at most (the largest); /pcg/cubes always has all."""

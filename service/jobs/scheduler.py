@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from schemas.jobs import JobStatus
-from service.executor import Event, Executor, Task, TaskDone, TaskFailed, TaskProgress
-from service.store import JobStore
+from service.executors.local import Event, Executor, Task, TaskDone, TaskFailed, TaskProgress
+from service.jobs.store import JobStore
 
 log = logging.getLogger(__name__)
 

@@ -1,6 +1,6 @@
 """The MCAP plan archive: one file per job, readable by Foxglove and by programs.
 
-JSON channels (``/pcg/*``, jsonschema schemas from :mod:`service.archive_schemas`) hold the
+JSON channels (``/pcg/*``, jsonschema schemas from :mod:`service.archive.schemas`) hold the
 request, the non-empty cells with their convex sets, every maximal cube, the sub-cube graph and
 the gait; protobuf channels (``/viz/*``, schema ``foxglove.SceneUpdate``) draw the tunnel, the
 cubes in contact c-space and one scene per step at t = k s. Chunks are zstd-compressed; the file
@@ -36,8 +36,9 @@ import pcg
 from pcg.model import PlanOutput
 from pcg.tunnel import Tunnel, build_tunnel
 
-from .archive_read import ArchiveCorruptError, read_archive, validate_archive
-from .archive_schemas import (
+from .reader import ArchiveCorruptError, read_archive, validate_archive
+from .scenes import cspace_scenes, gait_scene, make_layout, tunnel_scene
+from .schemas import (
     JSON_SCHEMAS,
     JSON_TOPICS,
     METADATA_NAME,
@@ -53,8 +54,7 @@ from .archive_schemas import (
     TOPIC_VIZ_TUNNEL,
     VIZ_TOPICS,
 )
-from .archive_tables import cell_messages, cube_messages, dumps, graph_messages
-from .archive_viz import cspace_scenes, gait_scene, make_layout, tunnel_scene
+from .tables import cell_messages, cube_messages, dumps, graph_messages
 
 __all__ = [
     "ArchiveCorruptError",

@@ -1,7 +1,7 @@
 """FastAPI dependencies of the routers, as ``Annotated`` aliases.
 
 The application's state (settings, job store, scheduler) is created by
-:func:`service.main.create_app` and stored on ``app.state``.
+:func:`service.api.app.create_app` and stored on ``app.state``.
 """
 
 from __future__ import annotations
@@ -12,9 +12,9 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from service.scheduler import Scheduler
+from service.jobs.scheduler import Scheduler
+from service.jobs.store import JobStore
 from service.settings import Settings
-from service.store import JobStore
 
 _bearer = HTTPBearer(auto_error=False, description="The service's PCG_API_TOKEN.")
 

@@ -1,10 +1,11 @@
-"""The Dask-cluster executor: the :class:`~service.executor.Executor` interface on a cluster.
+"""The Dask-cluster executor: the :class:`~service.executors.local.Executor` interface on a cluster.
 
 ``pcg serve --executor tcp://HOST:8786`` keeps the job store and the job files on the API
-server and runs each attempt as one task, :func:`service.dask_job.run_job`, whose cells fan out
-over every worker. The task returns the plan result and the archive bytes; this module writes
-the files. Progress arrives as structured events (``Client.subscribe_topic``); a cancel sets
-the attempt's :class:`distributed.Event`, which the task watches, and cancels its future.
+server and runs each attempt as one task, :func:`service.executors.dask_job.run_job`, whose
+cells fan out over every worker. The task returns the plan result and the archive bytes; this
+module writes the files. Progress arrives as structured events (``Client.subscribe_topic``); a
+cancel sets the attempt's :class:`distributed.Event`, which the task watches, and cancels its
+future.
 
 Failures:
 - a worker lost mid-job: the Dask scheduler runs the task again on another worker (its
@@ -35,10 +36,10 @@ from typing import Any
 
 from distributed import Client, Event, Future, KilledWorker
 
-from service.dask_job import TOPIC, cancel_event_name, job_key, run_job
-from service.executor import Event as TaskEvent
-from service.executor import Executor, Task, TaskDone, TaskFailed, TaskProgress, WorkerInfo
-from service.worker import (
+from service.executors.dask_job import TOPIC, cancel_event_name, job_key, run_job
+from service.executors.local import Event as TaskEvent
+from service.executors.local import Executor, Task, TaskDone, TaskFailed, TaskProgress, WorkerInfo
+from service.executors.worker import (
     ARCHIVE_FILE,
     PLAN_FILE,
     WorkerConfig,

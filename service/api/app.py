@@ -16,15 +16,15 @@ from fastapi.responses import HTMLResponse, JSONResponse
 
 import pcg
 from schemas.http import ErrorResponse, ValidationErrorResponse
-from service.deps import require_token
-from service.errors import install_error_handlers
-from service.executor import Executor, SpawnPool
-from service.limits import BodySizeLimit
-from service.routers import health, jobs, views, workers
-from service.scheduler import Scheduler
+from service.api.deps import require_token
+from service.api.errors import install_error_handlers
+from service.api.limits import BodySizeLimit
+from service.api.routers import health, jobs, views, workers
+from service.executors.local import Executor, SpawnPool
+from service.executors.worker import WorkerConfig
+from service.jobs.scheduler import Scheduler
+from service.jobs.store import JobStore
 from service.settings import Settings
-from service.store import JobStore
-from service.worker import WorkerConfig
 
 log = logging.getLogger(__name__)
 
@@ -96,7 +96,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 def _executor(settings: Settings) -> Executor:
     config = _worker_config(settings)
     if settings.uses_dask:
-        from service.dask_executor import DaskExecutor
+        from service.executors.dask_cluster import DaskExecutor
 
         return DaskExecutor(
             settings.executor,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from schemas.http import WorkerList, WorkerStatus
-from service.deps import SchedulerDep
+from service.api.deps import SchedulerDep
 
 router = APIRouter(prefix="/v1/workers", tags=["workers"])
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from schemas.http import Health, WorkerCounts
-from service.deps import SchedulerDep, StoreDep
+from service.api.deps import SchedulerDep, StoreDep
 
 router = APIRouter(tags=["health"])
 

@@ -22,7 +22,7 @@ import orjson
 from pcg.model import Boxes, GraphRecord, PlanOutput, Stats
 from pcg.tunnel import Tunnel
 
-from .archive_schemas import MAX_MESSAGE_BYTES
+from .schemas import MAX_MESSAGE_BYTES
 
 _WORST_FLOAT = -1.2345678901234567e-308  # the longest repr a float64 has (24 characters)
 _HEADER_ALLOWANCE = 16 * 1024  # room for a part's header fields next to its rows

@@ -1,6 +1,6 @@
 """The code that runs inside a worker process: plan one request, write its files, report.
 
-A worker is a long-lived ``spawn`` process started by :class:`service.executor.SpawnPool`. It
+A worker is a long-lived ``spawn`` process started by :class:`service.executors.local.SpawnPool`. It
 receives ``("run", job_id, attempt, request_json, job_dir)`` messages over its pipe and answers
 with ``progress`` messages, then exactly one ``done`` or ``failed`` message per task. The plan
 result goes to ``<job_dir>/plan.json`` and the MCAP archive to ``<job_dir>/archive.mcap``, both
@@ -164,7 +164,7 @@ def write_job_archive(
 ) -> str | None:
     """Write the MCAP archive; returns None or why there is none (the plan stands anyway)."""
     try:
-        from service.archive import write_archive
+        from service.archive.writer import write_archive
     except ImportError as exc:
         return f"the archive writer is not installed ({exc})"
     metadata = {

@@ -4,7 +4,7 @@
 worker list, shutdown); :class:`SpawnPool` implements it with long-lived worker processes
 started with the ``spawn`` method, one task at a time each, talking over a pipe. A worker that
 dies (killed, out of memory, a crashing solver) costs only its own task: the pool reports that
-task as crashed and starts a replacement. :class:`service.dask_executor.DaskExecutor`
+task as crashed and starts a replacement. :class:`service.executors.dask_cluster.DaskExecutor`
 implements the same interface on a Dask cluster.
 
 A pool is driven from one thread (the scheduler's); only :meth:`Executor.wake` and
@@ -25,7 +25,7 @@ from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
 from typing import Any
 
-from service.worker import WorkerConfig, worker_main
+from service.executors.worker import WorkerConfig, worker_main
 
 log = logging.getLogger(__name__)
 
@@ -127,7 +127,7 @@ class _Slot:
 
 
 class SpawnPool(Executor):
-    """``size`` supervised spawn worker processes running :func:`service.worker.worker_main`."""
+    """``size`` supervised spawn worker processes running :func:`.worker.worker_main`."""
 
     def __init__(self, size: int, config: WorkerConfig, cancel_grace: float = 0.5) -> None:
         self._ctx = multiprocessing.get_context("spawn")

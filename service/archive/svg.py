@@ -28,7 +28,7 @@ from matplotlib.patches import FancyArrowPatch, Polygon
 from pcg.constraints import enclosing_centre
 from pcg.tunnel import Tunnel, build_tunnel
 
-from .archive_schemas import LIMB_COLORS
+from .schemas import LIMB_COLORS
 
 _RC: Any = {"svg.fonttype": "none", "svg.hashsalt": "pcg-plan", "font.size": 9.0}
 # rcParams are process-global: render one picture at a time.

@@ -1,6 +1,6 @@
 """The code that runs on Dask workers: one planning job per task, its cells fanned out as tasks.
 
-:class:`service.dask_executor.DaskExecutor` submits :func:`run_job` under the key
+:class:`service.executors.dask_cluster.DaskExecutor` submits :func:`run_job` under the key
 :func:`job_key`. The job task
 
 - reports ``start``, ``progress`` and ``end`` as structured events on :data:`TOPIC`
@@ -36,7 +36,7 @@ from typing import Any
 from distributed import Client, Event, KilledWorker, get_client, get_worker, secede, wait
 
 from pcg.errors import Cancelled
-from service.worker import (
+from service.executors.worker import (
     ARCHIVE_FILE,
     WorkerConfig,
     describe_failure,

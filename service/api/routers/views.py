@@ -18,9 +18,9 @@ from fastapi.responses import FileResponse, HTMLResponse
 
 from schemas.http import ErrorResponse
 from schemas.jobs import JobStatus
-from service.deps import SchedulerDep, StoreDep
-from service.store import JobRecord
-from service.worker import PLAN_FILE
+from service.api.deps import SchedulerDep, StoreDep
+from service.executors.worker import PLAN_FILE
+from service.jobs.store import JobRecord
 
 router = APIRouter(prefix="/v1/jobs", tags=["views"])
 
@@ -45,7 +45,7 @@ def get_plan_svg(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> File
     record, plan_path = _succeeded(store, scheduler, job_id)
     svg_path = plan_path.with_name(SVG_FILE)
     if not svg_path.is_file():
-        from service.svg import render_plan_svg
+        from service.archive.svg import render_plan_svg
 
         result = json.loads(plan_path.read_text(encoding="utf-8"))
         svg = render_plan_svg(json.loads(record.request), result)
@@ -66,7 +66,7 @@ def get_plan_svg(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> File
     },
 )
 def get_view(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> HTMLResponse:
-    from service.view import render_view_html
+    from service.archive.view import render_view_html
 
     record, plan_path = _succeeded(store, scheduler, job_id)
     result = json.loads(plan_path.read_text(encoding="utf-8"))

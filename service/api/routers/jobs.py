@@ -25,9 +25,9 @@ from schemas.http import ErrorResponse, ValidationErrorResponse
 from schemas.jobs import Job, JobLinks, JobList, JobResult, JobStatus, Progress
 from schemas.request import PlanRequest
 from schemas.result import PlanResult
-from service.deps import SchedulerDep, SettingsDep, StoreDep
-from service.store import IdempotencyConflict, JobRecord, QueueFull
-from service.worker import ARCHIVE_FILE, PLAN_FILE
+from service.api.deps import SchedulerDep, SettingsDep, StoreDep
+from service.executors.worker import ARCHIVE_FILE, PLAN_FILE
+from service.jobs.store import IdempotencyConflict, JobRecord, QueueFull
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 

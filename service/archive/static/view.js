@@ -1,5 +1,5 @@
 // PCG plan viewer: builds the step table from the embedded result, drives the step slider and
-// highlights the selected step in the plan picture (ids written by service/svg.py).
+// highlights the selected step in the plan picture (ids written by service/archive/svg.py).
 (function () {
   "use strict";
   const result = JSON.parse(document.getElementById("pcg-result").textContent);

@@ -56,7 +56,7 @@ _TEMPLATE = """<!DOCTYPE html>
 
 @cache
 def _static(name: str) -> str:
-    return resources.files("service").joinpath("static", name).read_text(encoding="utf-8")
+    return resources.files("service.archive").joinpath("static", name).read_text(encoding="utf-8")
 
 
 def _json_for_script(value: object) -> str:

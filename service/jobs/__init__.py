@@ -1,0 +1,1 @@
+"""The job queue: SQLite job store and the scheduler that feeds jobs to an executor."""
