@@ -1,9 +1,9 @@
 """Names and JSON schemas of the MCAP plan archive, in one place.
 
-The topic names are fixed by the contract (``/work/shared/design/contract.md``); the schemas
-describe exactly what :mod:`service.archive.writer` writes on each JSON channel. Walls and limbs are
-1-based in every message, as in the plan result; sub-cube graph nodes ``-1`` and ``-2`` stand for
-the start S and the target T. Lengths and s are in the request's unit.
+The topic names are fixed by the contract (``docs/contract.md``); the schemas describe exactly
+what :mod:`service.archive.writer` writes on each JSON channel. Walls and limbs are 1-based in
+every message, as in the plan result; sub-cube graph nodes ``-1`` and ``-2`` stand for the start
+S and the target T. Lengths and s are in the request's unit.
 """
 
 from __future__ import annotations
