@@ -36,7 +36,11 @@ EXTRA_LEVEL_BOX_BUDGET = 1_500_000  # refine once more after success if the next
 FALLBACK_TOLERANCE_FACTOR = 0.1
 
 
-def plan_auto(tunnel, sets, set_cubes, problem: PlanInput, info, stats: Stats, report):
+def plan_auto(
+    tunnel, sets, set_cubes, problem: PlanInput, info, stats: Stats, report, persist: bool = False
+):
+    """Plan on refined grids. ``persist``: keep refining where no new cells are reached (the
+    outer cover says S and T may still connect), up to the finest level and the box limit."""
     radius = float(problem.robot_radius)
     options = problem.options
     tolerance = options.min_segment_fraction * radius
@@ -46,11 +50,14 @@ def plan_auto(tunnel, sets, set_cubes, problem: PlanInput, info, stats: Stats, r
     history: list[dict] = []
     # Phase A lets thin sets hold boxes below the tolerance (widening usually restores it);
     # phase B insists on the tolerance when phase A's widened gait falls short of it.
-    phases = [tolerance * FALLBACK_TOLERANCE_FACTOR, tolerance]
+    # A retry (persist) accepts phase A's gait: it exists because the tolerance was lowered.
+    phases = [tolerance * FALLBACK_TOLERANCE_FACTOR] + ([] if persist else [tolerance])
     fallback = None
     attempt = None
     for floor in phases:
-        attempt = _refine(tunnel, sets, usable, sides, floor, problem, info, stats, history, report)
+        attempt = _refine(
+            tunnel, sets, usable, sides, floor, problem, info, stats, history, report, persist
+        )
         if attempt.path is None:
             break
         if attempt.narrowest >= tolerance * (1 - 1e-6):
@@ -99,7 +106,9 @@ class _Attempt:
     stopped_by_size: bool = False
 
 
-def _refine(tunnel, sets, usable, sides, floor, problem, info, stats, history, report) -> _Attempt:
+def _refine(
+    tunnel, sets, usable, sides, floor, problem, info, stats, history, report, persist=False
+) -> _Attempt:
     """Refine the grid until a gait is found (then once more if affordable) or refining stops
     reaching new cells; return the best widened gait of this floor."""
     radius = float(problem.robot_radius)
@@ -144,7 +153,7 @@ def _refine(tunnel, sets, usable, sides, floor, problem, info, stats, history, r
                 break
         else:
             reach = _reached_cells(boxes, search)
-            if previous_reach is not None and reach <= previous_reach:
+            if previous_reach is not None and reach <= previous_reach and not persist:
                 break  # refining no longer reaches anything new
             previous_reach = reach
             if h <= floor:

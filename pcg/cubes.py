@@ -83,6 +83,15 @@ def solve_cubes(
     tunnel: Tunnel, fset: FeasibleSet, radius: float, p: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """Maximal cubes of one set: (lower, upper) each (k, 3) in global s, k <= p cubes kept."""
+    lo, hi, _ = solve_cubes_checked(tunnel, fset, radius, p)
+    return lo, hi
+
+
+def solve_cubes_checked(
+    tunnel: Tunnel, fset: FeasibleSet, radius: float, p: int, max_iter: int | None = None
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``solve_cubes`` that also says whether the solver failed (then no cubes come back);
+    ``max_iter`` caps the solver's iterations."""
     sep = separation_axis(fset)
     order = [sep] + [x for x in range(3) if x != sep]  # local axis i = set axis order[i]
     cell = fset.cell
@@ -102,11 +111,12 @@ def solve_cubes(
     prog.ub.value = tunnel.length[walls] / radius
     try:
         # No warm start: the optimum is not unique, and results must not depend on history.
-        prog.problem.solve(solver=cp.CLARABEL, warm_start=False)
+        options = {} if max_iter is None else {"max_iter": max_iter}
+        prog.problem.solve(solver=cp.CLARABEL, warm_start=False, **options)
     except cp.SolverError:
-        return np.empty((0, 3)), np.empty((0, 3))
+        return np.empty((0, 3)), np.empty((0, 3)), True
     if prog.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or prog.h.value is None:
-        return np.empty((0, 3)), np.empty((0, 3))
+        return np.empty((0, 3)), np.empty((0, 3)), True
     c, h = prog.c.value, np.maximum(prog.h.value, 0.0)
     lo_local = lower + radius * (c - h / 2)
     hi_local = lower + radius * (c + h / 2)
@@ -115,7 +125,8 @@ def solve_cubes(
     lo = np.clip(lo, cell.lower, cell.upper)
     hi = np.clip(hi, cell.lower, cell.upper)
     keep = np.min(hi - lo, axis=1) > MIN_SIDE_FRACTION * radius
-    return _certify(tunnel, fset, radius, lo[keep], hi[keep])
+    lo, hi = _certify(tunnel, fset, radius, lo[keep], hi[keep])
+    return lo, hi, False
 
 
 def _certify(

@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 
-def diagnose(tunnel, boxes, box_walls, reached, start, target, problem, stats) -> dict:
+def diagnose(
+    tunnel, boxes, box_walls, reached, start, target, problem, stats, proof=None, undecided=None
+) -> dict:
+    """The no-gait diagnosis; with a ``proof`` (pcg.model.Proof) it reports the proof's
+    reachable region, with ``undecided`` (pcg.model.Undecided) its reason."""
     reached = np.asarray(reached, dtype=int)
     touched = set(np.unique(np.asarray(box_walls)[reached]).tolist()) if reached.size else set()
     start_walls = set(tunnel.wall_of(start).tolist())
@@ -23,7 +27,18 @@ def diagnose(tunnel, boxes, box_walls, reached, start, target, problem, stats) -
         closest_posture = start.tolist()
     literal = problem.cubes_per_cell != "auto"
     finer = literal or bool(stats.detail.get("finer_may_help", False))
-    if literal:
+    if proof is not None:
+        touched = set(w - 1 for w in proof.reached_walls) | start_walls
+        never = [w + 1 for w in range(tunnel.n_walls) if w not in touched]
+        finer = False
+        hint = (
+            f"no gait exists: the outer cover with cells of {proof.resolution:.3g} disconnects "
+            "start and target (a proof)"
+        )
+    elif undecided is not None:
+        finer = True
+        hint = f"undecided ({undecided.reason}): {undecided.message}"
+    elif literal:
         hint = (
             'the paper\'s cubes may have lost connectivity; try cubes_per_cell "auto" or a larger p'
         )

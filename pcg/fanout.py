@@ -15,7 +15,7 @@ import numpy as np
 
 from .cells import FeasibleSet, set_bounds
 from .constraints import cell_constraints
-from .cubes import solve_cubes
+from .cubes import solve_cubes_checked
 from .tunnel import Tunnel, build_tunnel
 
 
@@ -36,16 +36,24 @@ class ChunkResult:
     solutions: list[SetSolution]
     seconds_cells: float
     seconds_cubes: float
+    solver_failures: int = 0
 
 
 def solve_triples(
-    walls: np.ndarray, mu: float, radius: float, triples: list[tuple[int, int, int]], p: int
+    walls: np.ndarray,
+    mu: float,
+    radius: float,
+    triples: list[tuple[int, int, int]],
+    p: int,
+    max_iter: int | None = None,
 ) -> ChunkResult:
-    """Decide and approximate every set of the given sorted triples with p cubes each."""
+    """Decide and approximate every set of the given sorted triples with p cubes each
+    (``max_iter`` caps the cube solver's iterations; failures are counted, not raised)."""
     tunnel = build_tunnel(walls)
     solutions = []
     t_cells = t_cubes = 0.0
     memo: dict = {}
+    failures = 0
     for triple in triples:
         t0 = time.perf_counter()
         cell = cell_constraints(tunnel, triple, mu, memo)
@@ -58,10 +66,11 @@ def solve_triples(
         t_cells += t1 - t0
         for orientation, (lower, upper) in found:
             fset = FeasibleSet(cell, orientation, -1, (0, 1, 2), lower, upper)
-            lo, hi = solve_cubes(tunnel, fset, radius, p)
+            lo, hi, failed = solve_cubes_checked(tunnel, fset, radius, p, max_iter)
+            failures += failed
             solutions.append(SetSolution(tuple(triple), orientation, lower, upper, lo, hi))
         t_cubes += time.perf_counter() - t1
-    return ChunkResult(solutions, t_cells, t_cubes)
+    return ChunkResult(solutions, t_cells, t_cubes, failures)
 
 
 def chunked(items: list, chunks: int) -> list[list]:

@@ -30,6 +30,17 @@ class PlanOptions:
     max_subcubes, max_graph_edges : the full arrangement refuses to build more sub-cubes, or a
         graph with more edges, than this (compatible sub-cubes form cliques).
     max_grid_boxes : the automatic mode refuses to refine past this many boxes.
+    certify : ``"bound"`` (default) attaches a lower bound to a gait within as much time again
+        as planning took, and tries for a proof when no gait is found; ``"optimal"`` refines
+        the outer cover until the bound meets the gait or a limit is hit; ``"off"`` skips it
+        (then a plan without a gait is ``"undecided"``, never ``"no_path"``).
+    max_cover_boxes : the outer cover refuses to refine past this many boxes (an estimate made
+        from its cell pairs before it is built).
+    time_budget : seconds the whole plan may take (None: no limit); certification stops
+        refining before it would run past it.
+    max_states : the literal mode's implicit search stops after this many states.
+    solver_max_iter : iteration cap of the cube programs' solver (None: the solver's default);
+        a program that does not converge counts as a solver failure.
     workers : processes to solve cells on: 0 = one per CPU, 1 = in this process. A pool is only
         used for tunnels with enough candidate wall triples to pay for it (pcg.parallel), and
         never when ``plan`` is given a mapper (that then gets ``workers`` * 4 work units).
@@ -41,6 +52,11 @@ class PlanOptions:
     max_graph_edges: int = 5_000_000
     max_grid_boxes: int = 6_000_000
     workers: int = 0
+    certify: Literal["bound", "optimal", "off"] = "bound"
+    max_cover_boxes: int = 12_000_000
+    time_budget: float | None = None
+    max_states: int = 2_000_000
+    solver_max_iter: int | None = None
 
 
 @dataclass(frozen=True)
@@ -135,15 +151,58 @@ class Stats:
     detail: dict[str, object] = field(default_factory=dict)
 
 
+@dataclass(frozen=True)
+class Certificate:
+    """A found gait's proven lower bound: no gait of the model has fewer than ``lower_bound``
+    exchanges; ``optimal`` when the gait meets it; ``resolution`` the cover's cell size."""
+
+    lower_bound: int
+    optimal: bool
+    resolution: float
+
+
+@dataclass(frozen=True)
+class Proof:
+    """Why no gait exists: the outer cover with cells of at most ``resolution`` (``boxes`` in
+    all) disconnects S from T. reached_walls : 1-based walls its region reachable from S
+    touches; lower/upper (K, 3) and walls (K, 3, 0-based) : that region's boxes."""
+
+    kind: Literal["disconnected"]
+    resolution: float
+    boxes: int
+    reached_walls: tuple[int, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    walls: np.ndarray
+
+
+@dataclass(frozen=True)
+class Undecided:
+    """Neither a gait nor a proof within the budget: ``reason`` names the budget or failure
+    ("time_budget", "box_budget", "state_limit", "solver_failure", "cubes", "tolerance",
+    "certify_off"), ``lower_bound`` the best bound known (None: none), ``message`` what a
+    larger budget would do."""
+
+    reason: str
+    lower_bound: int | None
+    message: str
+
+
+Status = Literal["found", "no_path", "undecided"]
+
+
 @dataclass
 class PlanOutput:
-    status: Literal["found", "no_path"]
+    status: Status
     steps: list[Step]
     stats: Stats
     diagnosis: dict[str, object] | None = None
     sets: list[ConvexSetRecord] = field(default_factory=list)
     cubes: Boxes | None = None
     graph: GraphRecord | None = None
+    certificate: Certificate | None = None
+    proof: Proof | None = None
+    undecided: Undecided | None = None
 
     @property
     def exchanges(self) -> int | None:

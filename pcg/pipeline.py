@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -10,18 +11,21 @@ import numpy as np
 
 from . import auto
 from .cells import FeasibleSet, candidate_triples
+from .certify import CoverOutcome, budget_for, refine_cover
 from .cubes import cube_program, cubes_as_boxes
 from .diagnosis import diagnose
 from .fanout import chunked, expand, solve_triples
 from .gait import make_step, realise
 from .model import (
     Boxes,
+    Certificate,
     ConvexSetRecord,
     GraphRecord,
     PlanInput,
     PlanOutput,
     ProgressCallback,
     Stats,
+    Undecided,
 )
 from .parallel import forked_mapper, local_workers
 from .partition import count_subcubes, search_graph, subcube_graph, subcubes
@@ -32,6 +36,9 @@ Mapper = Callable[[Callable, list[tuple]], list]
 
 # Literal mode: the paper's sub-cube compatibility is a shared projection of positive area.
 LITERAL_MIN_WIDTH_FRACTION = 1e-9
+# While the outer cover connects S and T, the automatic mode retries with footpad tolerances
+# ten times finer, down to this fraction of R.
+AUTO_FINEST_FRACTION = 1e-4
 
 
 @contextmanager
@@ -65,7 +72,8 @@ def plan(
         # Already there: the gait is the start posture alone.
         steps = [make_step(tunnel, np.stack([start, start], 1), tuple(info["start_walls"]), None)]
         stats.seconds["total"] = time.perf_counter() - t_start
-        return PlanOutput("found", steps, stats)
+        certificate = Certificate(0, True, 0.0) if problem.options.certify != "off" else None
+        return PlanOutput("found", steps, stats, certificate=certificate)
     report("cells", 0.0)
     # The automatic mode needs each set's largest cube (p = 1) to size its grid.
     p = 1 if problem.cubes_per_cell == "auto" else int(problem.cubes_per_cell)
@@ -79,7 +87,9 @@ def plan(
             mapper = forked_mapper(workers)
     stats.detail["workers"] = workers if mapper else 1
     chunks = chunked(triples, workers * 4 if mapper else 1)
-    args = [(np.asarray(problem.walls, float), mu, radius, chunk, p) for chunk in chunks]
+    walls = np.asarray(problem.walls, float)
+    max_iter = problem.options.solver_max_iter
+    args = [(walls, mu, radius, chunk, p, max_iter) for chunk in chunks]
     results = mapper(solve_triples, args) if mapper else [solve_triples(*a) for a in args]
     # In triple order, so that plans do not depend on how the units were split.
     solutions = sorted(
@@ -95,12 +105,20 @@ def plan(
     stats.seconds["cubes"] = elapsed * (1 - share)
     stats.detail["work_units"] = len(chunks)
     stats.detail["work_unit_seconds"] = work_cells + work_cubes
+    stats.detail["solver_failures"] = sum(r.solver_failures for r in results)
     report("cells", 1.0)
     if problem.cubes_per_cell == "auto":
         result = auto.plan_auto(tunnel, sets, set_cubes, problem, info, stats, report)
     else:
         result = _plan_literal(tunnel, sets, set_cubes, problem, info, stats, report)
     path, boxes, used_sets, graph, box_walls, reached = result
+    cover = None
+    if problem.options.certify != "off":
+        cover, result = _certify(
+            tunnel, sets, set_cubes, problem, info, stats, report, result, t_start
+        )
+        path, boxes, used_sets, graph, box_walls, reached = result
+    certificate, proof, undecided = None, None, None
     if path is not None:
         state_walls = [tuple(int(w) for w in box_walls[int(b)]) for b in path.box]
         steps = realise(
@@ -113,16 +131,137 @@ def plan(
             tunnel,
         )
         status, diagnosis = "found", None
+        if cover is not None:
+            certificate = cover.certificate(len(steps) - 1)
     else:
-        steps, status = [], "no_path"
-        diagnosis = diagnose(tunnel, boxes, box_walls, reached, start, target, problem, stats)
+        steps = []
+        proof = cover.as_proof() if cover is not None else None
+        if proof is None:
+            undecided = _undecided(problem, stats, cover)
+        status = "no_path" if proof is not None else "undecided"
+        diagnosis = diagnose(
+            tunnel, boxes, box_walls, reached, start, target, problem, stats, proof, undecided
+        )
     stats.cells = len({sets[i].cell.walls for i in used_sets})
     stats.convex_sets = len(used_sets)
     stats.cubes = len(boxes)
     stats.seconds["total"] = time.perf_counter() - t_start
     records = [_set_record(sets[i]) for i in used_sets]
     report("done", 1.0)
-    return PlanOutput(status, steps, stats, diagnosis, records, boxes, graph)
+    return PlanOutput(
+        status, steps, stats, diagnosis, records, boxes, graph, certificate, proof, undecided
+    )
+
+
+def _certify(
+    tunnel, sets, set_cubes, problem: PlanInput, info, stats: Stats, report, result, t_start
+):
+    """Refine the outer cover for a bound (or a proof); in the automatic mode, while the cover
+    still connects S and T but the grid found no gait, plan again with finer tolerances.
+    Returns the cover and the (possibly new) planning result."""
+    options = problem.options
+    mu, radius = float(problem.friction), float(problem.robot_radius)
+    planning = time.perf_counter() - t_start
+
+    def time_left() -> float | None:
+        if options.time_budget is None:
+            return None
+        return options.time_budget - (time.perf_counter() - t_start)
+
+    def refine(path, previous: CoverOutcome | None) -> CoverOutcome:
+        exchanges = len(path.limb) if path is not None else None
+        budget = budget_for(options.certify, planning, path is not None, time_left())
+        return refine_cover(
+            tunnel,
+            mu,
+            radius,
+            info["start"],
+            info["start_walls"],
+            info["target"],
+            exchanges=exchanges,
+            budget_seconds=budget,
+            max_boxes=options.max_cover_boxes,
+            previous=previous,
+        )
+
+    report("certify", 0.0)
+    cover = refine(result[0], None)
+    fraction = options.min_segment_fraction
+    while (
+        result[0] is None
+        and cover.proof is None
+        and problem.cubes_per_cell == "auto"
+        and fraction > AUTO_FINEST_FRACTION * (1 + 1e-9)
+        and (time_left() is None or time_left() > 0)
+    ):
+        # The outer cover connects S and T: the gait may need finer footpads than asked for.
+        fraction = max(AUTO_FINEST_FRACTION, fraction / 10)
+        finer = dataclasses.replace(
+            problem, options=dataclasses.replace(options, min_segment_fraction=fraction)
+        )
+        result = auto.plan_auto(tunnel, sets, set_cubes, finer, info, stats, report, persist=True)
+        stats.detail["min_segment_fraction_used"] = fraction
+        cover = refine(result[0], cover)
+    stats.seconds["certify"] = cover.seconds
+    stats.detail["cover_levels"] = cover.history()
+    stats.detail["cover_stopped"] = cover.stopped
+    return cover, result
+
+
+def _undecided(problem: PlanInput, stats: Stats, cover: CoverOutcome | None) -> Undecided:
+    """Why there is neither a gait nor a proof, and what a larger budget would do."""
+    bound = cover.lower_bound if cover is not None else None
+    known = f" (lower bound {bound} exchanges)" if bound is not None else ""
+    failures = int(stats.detail.get("solver_failures", 0) or 0)
+    if failures:
+        return Undecided(
+            "solver_failure",
+            bound,
+            f"{failures} cube program(s) failed to solve, so their sets hold no cubes; the "
+            f"outer cover still connects start and target{known}",
+        )
+    if stats.detail.get("search_truncated"):
+        return Undecided(
+            "state_limit",
+            bound,
+            f"the search stopped at its limit of {problem.options.max_states:,} states before "
+            f"reaching the target{known}; a larger limit may find a gait",
+        )
+    if cover is None:
+        return Undecided(
+            "certify_off",
+            None,
+            'no gait was found and certify is "off", so none was proven impossible',
+        )
+    resolution = cover.levels[-1].resolution if cover.levels else 0.0
+    where = f"the outer cover with cells of {resolution:.3g} still connects start and target"
+    if cover.stopped == "box_budget":
+        return Undecided(
+            "box_budget",
+            bound,
+            f"{where}{known}; its next level would exceed {problem.options.max_cover_boxes:,} "
+            "boxes (max_cover_boxes), so no proof was attempted past it",
+        )
+    if problem.cubes_per_cell != "auto":
+        return Undecided(
+            "cubes",
+            bound,
+            f"the paper's {problem.cubes_per_cell} cubes per set found no gait, but {where}"
+            f'{known}: try cubes_per_cell "auto" or a larger p',
+        )
+    if cover.stopped == "time_budget":
+        return Undecided(
+            "time_budget",
+            bound,
+            f'{where}{known}; a longer time limit (or certify "optimal") refines it further '
+            "and may prove that no gait exists",
+        )
+    return Undecided(
+        "tolerance",
+        bound,
+        f"{where}{known}, but no gait was found down to footpad tolerances of "
+        f"{AUTO_FINEST_FRACTION:g} R",
+    )
 
 
 def _set_record(fset: FeasibleSet) -> ConvexSetRecord:
@@ -178,8 +317,10 @@ def _plan_literal(tunnel, sets, set_cubes, problem: PlanInput, info, stats: Stat
                 LITERAL_MIN_WIDTH_FRACTION * radius,
                 box_walls,
                 info["start_walls"],
+                max_states=options.max_states,
             )
             path = found.path
+            stats.detail["search_truncated"] = found.truncated
             graph = _search_graph_record(found, cubes)
             stats.graph_nodes = found.states
             stats.graph_edges = max(0, found.states - 1)

@@ -56,6 +56,7 @@ class SearchResult:
     box: np.ndarray
     parent: np.ndarray
     limb: np.ndarray
+    truncated: bool = False  # stopped at max_states with states left to expand
 
     @property
     def states(self) -> int:
@@ -243,13 +244,23 @@ def search_boxes(
     t_tol = tol * (1 + np.abs(target))
     same_foothold = np.abs(start - target) <= t_tol
 
-    def result(depth: int, last: int | None = None, final_limb: int = -1) -> SearchResult:
+    def result(
+        depth: int, last: int | None = None, final_limb: int = -1, truncated: bool = False
+    ) -> SearchResult:
         """Every state kept, and the path ending with state ``last`` if T was reached."""
         a = {k: np.concatenate(v) for k, v in st.items()}
         fields = [a[k] for k in ("lo", "hi", "pt", "box", "parent", "limb")]
         path = None if last is None else _backtrack(*fields, last, final_limb)
         return SearchResult(
-            path, np.flatnonzero(reached), depth, a["lo"], a["hi"], a["box"], a["parent"], a["limb"]
+            path,
+            np.flatnonzero(reached),
+            depth,
+            a["lo"],
+            a["hi"],
+            a["box"],
+            a["parent"],
+            a["limb"],
+            truncated,
         )
 
     while f_state.size and count < max_states:
@@ -320,7 +331,7 @@ def search_boxes(
         first = count
         count += kept.size
         f_state, f_lift = local, lifted[admitted]
-    return result(depth)
+    return result(depth, truncated=bool(f_state.size) and count >= max_states)
 
 
 def _children(flo, fhi, frlo, frhi, fpt, src, box, placed, blo, bhi, box_rlo, box_rhi) -> dict:
