@@ -6,9 +6,11 @@ at the edge (CLI, HTTP) and converted into ``pcg.model`` types by :mod:`schemas.
 
 from schemas.jobs import Job, JobList, JobResult, JobStatus, Progress
 from schemas.request import PlanRequest, Point, Tunnel, Wall
-from schemas.result import PlanResult, PlanStats, PlanStep
+from schemas.result import Certificate, Diagnosis, PlanResult, PlanStats, PlanStep, Proof, Undecided
 
 __all__ = [
+    "Certificate",
+    "Diagnosis",
     "Job",
     "JobList",
     "JobResult",
@@ -19,6 +21,8 @@ __all__ = [
     "PlanStep",
     "Point",
     "Progress",
+    "Proof",
     "Tunnel",
+    "Undecided",
     "Wall",
 ]

@@ -71,6 +71,7 @@ def request_to_input(
     options = PlanOptions(
         min_segment_fraction=req.min_segment_fraction,
         arrangement=req.arrangement,
+        certify=req.certify,
         max_subcubes=limits.max_subcubes or defaults.max_subcubes,
         max_grid_boxes=limits.max_grid_boxes or defaults.max_grid_boxes,
         workers=workers,
@@ -97,7 +98,41 @@ def output_to_result(output: PlanOutput) -> dict[str, Any]:
         "steps": [_step(step) for step in output.steps],
         "stats": _stats(output.stats),
         "diagnosis": jsonable(output.diagnosis) if output.diagnosis is not None else None,
+        "certificate": _certificate(output),
+        "proof": _proof(output),
+        "undecided": _undecided(output),
     }
+
+
+def _certificate(output: PlanOutput) -> dict[str, Any] | None:
+    c = output.certificate
+    if c is None:
+        return None
+    return {
+        "lower_bound": int(c.lower_bound),
+        "optimal": bool(c.optimal),
+        "resolution": float(c.resolution),
+    }
+
+
+def _proof(output: PlanOutput) -> dict[str, Any] | None:
+    p = output.proof
+    if p is None:
+        return None
+    return {
+        "kind": p.kind,
+        "resolution": float(p.resolution),
+        "boxes": int(p.boxes),
+        "reached_walls": [int(w) for w in p.reached_walls],
+    }
+
+
+def _undecided(output: PlanOutput) -> dict[str, Any] | None:
+    u = output.undecided
+    if u is None:
+        return None
+    bound = None if u.lower_bound is None else int(u.lower_bound)
+    return {"reason": u.reason, "lower_bound": bound, "message": u.message}
 
 
 def _step(step: Step) -> dict[str, Any]:

@@ -36,7 +36,7 @@ class JobResult(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    status: Literal["found", "no_path"]
+    status: Literal["found", "no_path", "undecided"]
     exchanges: int | None = Field(ge=0)
 
 

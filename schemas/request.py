@@ -97,6 +97,14 @@ class PlanRequest(BaseModel):
         "the paper's whole arrangement (slow, bounded by a size limit).",
     )
 
+    certify: Literal["bound", "optimal", "off"] = Field(
+        default="bound",
+        description='Extension: "bound" attaches a proven lower bound to a gait (at most as '
+        "much time again as planning) and tries to prove that no gait exists when none is "
+        'found; "optimal" refines until the bound meets the gait or a limit is hit; "off" '
+        'skips it (a plan without a gait is then "undecided", never "no_path").',
+    )
+
     @field_validator("cubes_per_cell", mode="wrap")
     @classmethod
     def _one_message(cls, value: object, handler: ValidatorFunctionWrapHandler) -> object:

@@ -192,13 +192,15 @@ def cancel_job(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> Job:
 
 # --- helpers ------------------------------------------------------------------------------
 
+PLAN_STATUSES = ("found", "no_path", "undecided")
+
 
 def job_view(record: JobRecord) -> Job:
     """The API view of a stored job."""
     base = f"/v1/jobs/{record.id}"
     result = None
-    if record.status == JobStatus.succeeded and record.result_status in ("found", "no_path"):
-        status = cast(Literal["found", "no_path"], record.result_status)
+    if record.status == JobStatus.succeeded and record.result_status in PLAN_STATUSES:
+        status = cast(Literal["found", "no_path", "undecided"], record.result_status)
         result = JobResult(status=status, exchanges=record.exchanges)
     return Job(
         id=UUID(record.id),
