@@ -1,7 +1,7 @@
 """Benchmark of the PCG planner: pipeline cases, whole-process CLI times, scaling, and ratios to
 the naive paths the project replaced. Run from the repository root:
 
-    .venv/bin/python benchmarks/bench.py [--quick] [--repeat N]
+    .venv/bin/python benchmarks/bench.py [--quick] [--repeat N] [--only SECTIONS]
 
 Prints plain-text tables and writes the same data to benchmarks/results.json. Every case runs in
 its own subprocess (``--worker SPEC``), so a failing or hanging case is reported in its row and

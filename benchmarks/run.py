@@ -20,6 +20,24 @@ SECTIONS = dict(
     )
 )
 WORKERS = {k: v for m in SECTION_MODULES for k, v in m.WORKERS.items()}
+NEEDS_CASES = ("2", "3")  # they read section 1's figures
+
+
+def select(only: str | None) -> list[str]:
+    """The section ids to run: all, or those starting with one of the comma-separated ``only``
+    ids (``3`` = 3 and 3b, ``4`` = 4a ... 4g), plus 1 when 2 or 3 is chosen."""
+    if only is None:
+        return list(SECTIONS)
+    wanted = [w.strip() for w in only.split(",") if w.strip()]
+    unknown = [w for w in wanted if not any(s.startswith(w) for s in SECTIONS)]
+    if unknown or not wanted:
+        raise ValueError(
+            f"unknown section {', '.join(unknown) or repr(only)}; choose from {', '.join(SECTIONS)}"
+        )
+    chosen = {s for s in SECTIONS if any(s.startswith(w) for w in wanted)}
+    if chosen & set(NEEDS_CASES):
+        chosen.add("1")
+    return [s for s in SECTIONS if s in chosen]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,10 +47,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="a couple of minutes")
     parser.add_argument("--repeat", type=int, default=None, help="repeats per case (default 3)")
     parser.add_argument("--timeout", type=float, default=None, help="seconds per case process")
+    parser.add_argument(
+        "--only",
+        metavar="SECTIONS",
+        help=f"comma-separated sections to run ({', '.join(SECTIONS)}; 3 = 3 and 3b, 4 = 4a-4g; "
+        "2 and 3 also run 1); results.json is then left as it is",
+    )
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
         return worker_main(args.worker, WORKERS)
+    try:
+        selected = select(args.only)
+    except ValueError as exc:
+        parser.error(str(exc))
     args.load_start = os.getloadavg()
     given = args.repeat is not None
     args.repeat = max(1, args.repeat if given else (1 if args.quick else 3))
@@ -51,16 +79,21 @@ def main(argv: list[str] | None = None) -> int:
             "loadavg_start": args.load_start,
         }
     }
+    flags = ("  --quick" if args.quick else "") + (
+        f"  --only {','.join(selected)}" if args.only is not None else ""
+    )
+    save = write_results if args.only is None else (lambda data: None)
     out: list[str] = []
     t0 = time.perf_counter()
     emit(
         f"PCG benchmark  {data['meta']['date']}  python {data['meta']['python']}  "
         f"{data['meta']['cpus']} cpus  repeat {args.repeat} (winding60 {args.winding_repeat})"
-        f"{'  --quick' if args.quick else ''}\n"
+        f"{flags}\n"
         f"load average (1, 5, 15 min) at start: {loads_text(args.load_start)}\n",
         out,
     )
-    for section in SECTIONS.values():
+    for section_id in selected:
+        section = SECTIONS[section_id]
         try:
             section(args, data, out)
         except Exception as exc:  # a broken section must not lose the others
@@ -69,11 +102,12 @@ def main(argv: list[str] | None = None) -> int:
                 out,
             )
             data.setdefault("errors", {})[section.__name__] = str(exc)
-        write_results(data)
+        save(data)
     data["meta"]["benchmark_seconds"] = time.perf_counter() - t0
     data["meta"]["loadavg_end"] = os.getloadavg()
     emit(f"load average (1, 5, 15 min) at end: {loads_text(data['meta']['loadavg_end'])}", out)
     data["tables"] = "\n".join(out)
-    write_results(data)
-    print(f"benchmark took {data['meta']['benchmark_seconds']:.0f} s; data in {RESULTS}")
+    save(data)
+    where = f"data in {RESULTS}" if args.only is None else "--only: results.json not written"
+    print(f"benchmark took {data['meta']['benchmark_seconds']:.0f} s; {where}")
     return 0
