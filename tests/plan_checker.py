@@ -296,15 +296,25 @@ def check_plan(request: dict, plan: dict, min_segment: float = 0.0) -> list[str]
     if not isinstance(plan, dict):
         return ["plan is not a JSON object"]
     status, steps = plan.get("status"), plan.get("steps")
-    if status == "no_path":
+    if status in ("no_path", "undecided"):
         v = []
         if not (isinstance(steps, list) and not steps):
-            v.append("a 'no_path' plan must have an empty 'steps' list")
+            v.append(f"a {status!r} plan must have an empty 'steps' list")
         if not isinstance(plan.get("diagnosis"), dict):
-            v.append("a 'no_path' plan must carry a 'diagnosis' object")
+            v.append(f"a {status!r} plan must carry a 'diagnosis' object")
+        # A "no" is only ever said with a proof; otherwise the plan must say why it is undecided.
+        evidence = "proof" if status == "no_path" else "undecided"
+        if not isinstance(plan.get(evidence), dict):
+            v.append(f"a {status!r} plan must carry a {evidence!r} object")
         return v
     if status != "found":
-        return [f"status must be 'found' or 'no_path', got {status!r}"]
+        return [f"status must be 'found', 'no_path' or 'undecided', got {status!r}"]
+    certificate = plan.get("certificate")
+    if isinstance(certificate, dict) and isinstance(steps, list):
+        bound = certificate.get("lower_bound")
+        if not isinstance(bound, int) or bound > len(steps) - 1:
+            v0 = f"certificate lower_bound {bound!r} exceeds the gait's {len(steps) - 1} exchanges"
+            return [v0]
     parsed, v = _parse_steps(g, steps)
     if parsed is None:
         return v

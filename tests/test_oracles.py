@@ -288,7 +288,15 @@ def test_checker_rejects_wrong_start_and_bad_fields():
 
 
 def test_checker_no_path():
-    assert check_plan(STRAIGHT, {"status": "no_path", "steps": [], "diagnosis": {"x": 1}}) == []
+    proof = {"kind": "disconnected", "resolution": 15.0, "boxes": 10, "reached_walls": [1]}
+    no_path = {"status": "no_path", "steps": [], "diagnosis": {"x": 1}, "proof": proof}
+    assert check_plan(STRAIGHT, no_path) == []
+    # A "no" without a proof is a violation; "undecided" must say why.
+    assert has(check_plan(STRAIGHT, {**no_path, "proof": None}), "proof")
+    undecided = {"status": "undecided", "steps": [], "diagnosis": {"x": 1}}
+    assert has(check_plan(STRAIGHT, undecided), "undecided")
+    reason = {"reason": "time_budget", "lower_bound": 3, "message": "m"}
+    assert check_plan(STRAIGHT, {**undecided, "undecided": reason}) == []
     assert has(
         check_plan(
             STRAIGHT, {"status": "no_path", "steps": THREE_STEP_PLAN["steps"], "diagnosis": {}}

@@ -108,7 +108,8 @@ def test_a_one_limb_move_is_one_exchange():
 def test_no_path_across_a_gap_names_the_never_reached_walls(mode):
     out, result = plan_checked(with_mode(GAP, mode))
     assert out.status == "no_path" and out.steps == [] and out.exchanges is None
-    assert result["steps"] == []
+    assert result["steps"] == [] and result["proof"]["kind"] == "disconnected"
+    assert result["proof"]["reached_walls"] == [1, 2]
     d = out.diagnosis
     assert d["reached_walls"] == [1, 2]
     assert d["never_reached_walls"] == [3, 4]
@@ -122,10 +123,13 @@ def test_no_path_in_auto_mode_is_final():
     assert out.diagnosis["finer_may_help"] is False
 
 
-def test_literal_no_path_suggests_the_automatic_mode():
-    # p = 5 loses connectivity on the straight example although a gait exists (pcg-notes.md).
+def test_literal_without_a_gait_is_undecided_and_suggests_the_automatic_mode():
+    # p = 5 loses connectivity on the straight example although a gait exists (pcg-notes.md):
+    # the outer cover connects start and target, so this is no proof of "no path".
     out, _ = plan_checked(with_mode(STRAIGHT, 5))
-    assert out.status == "no_path"
+    assert out.status == "undecided" and out.proof is None
+    assert out.undecided.reason == "cubes" and "auto" in out.undecided.message
+    assert out.undecided.lower_bound is not None and out.undecided.lower_bound <= 10
     d = out.diagnosis
     assert d["finer_may_help"] is True
     assert "auto" in d["message"]
