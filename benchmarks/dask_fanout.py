@@ -1,10 +1,10 @@
 """How one 60-wall plan scales over the workers of a Dask cluster (the service's job task).
 
-Runs :func:`service.dask_job.run_job` - exactly what ``pcg serve --executor tcp://...`` submits:
-the cells of the tunnel fan out as tasks over every worker, the search runs in the job task, the
-MCAP archive is written to memory - for pcg/examples/winding60.json with ``cubes_per_cell`` 10
-and "auto", on a local cluster of 1 and then 2 single-threaded worker processes. Run from the
-repository root:
+Runs :func:`service.executors.dask_job.run_job` - exactly what ``pcg serve --executor
+tcp://...`` submits: the cells of the tunnel fan out as tasks over every worker, the search runs
+in the job task, the MCAP archive is written to memory - for pcg/examples/winding60.json with
+``cubes_per_cell`` 10 and "auto", on a local cluster of 1 and then 2 single-threaded worker
+processes. Run from the repository root:
 
     .venv/bin/python benchmarks/dask_fanout.py [--repeat N] [--workers 1,2]
 
@@ -33,18 +33,16 @@ os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), os.environ.g
 
 from distributed import Client, LocalCluster, get_task_stream  # noqa: E402
 
+from benchmarks.cases import example_request  # noqa: E402
 from schemas.convert import RequestLimits  # noqa: E402
-from service.dask_job import run_job  # noqa: E402
-from service.worker import WorkerConfig  # noqa: E402
+from service.executors.dask_job import run_job  # noqa: E402
+from service.executors.worker import WorkerConfig  # noqa: E402
 
-EXAMPLES = ROOT / "pcg" / "examples"
 MODES: tuple[int | str, ...] = (10, "auto")
 
 
 def request(name: str, cubes_per_cell: int | str) -> str:
-    data = json.loads((EXAMPLES / f"{name}.json").read_text())
-    data["cubes_per_cell"] = cubes_per_cell
-    return json.dumps(data)
+    return json.dumps(example_request(name, cubes_per_cell))
 
 
 def run(client: Client, job: str, text: str, workers: list[str] | None = None) -> dict[str, Any]:
