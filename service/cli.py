@@ -73,24 +73,21 @@ def load_request(path: str | None, example: str | None) -> dict[str, Any]:
 def plan_document(document: dict[str, Any], workers: int = 0) -> Outcome:
     """Validate and plan one request document (no files written) with PlanOptions.workers =
     ``workers`` (0: one process per CPU for large tunnels)."""
-    from pcg.errors import InvalidRequest, PCGError
+    from pcg.errors import PCGError
     from pcg.pipeline import plan
     from schemas.convert import output_to_result, request_to_input
-    from schemas.errors import field_errors
     from schemas.request import PlanRequest
+    from service.failures import failure_message, is_invalid_request
 
     started = time.perf_counter()
     try:
         problem = request_to_input(PlanRequest.model_validate(document), workers=workers)
         output = plan(problem)
-    except ValidationError as exc:
-        errors = field_errors(exc)
-        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-        return Outcome(EXIT_INVALID, error=f"invalid request: {errors[0]}{more}")
-    except InvalidRequest as exc:
-        return Outcome(EXIT_INVALID, error=f"invalid request: {exc.field}: {exc.reason}")
-    except PCGError as exc:
-        return Outcome(EXIT_FAILED, error=f"planner failed: {type(exc).__name__}: {exc}")
+    except (ValidationError, PCGError) as exc:
+        message = failure_message(exc)
+        if is_invalid_request(exc):
+            return Outcome(EXIT_INVALID, error=str(message))
+        return Outcome(EXIT_FAILED, error=f"planner failed: {message}")
     result = output_to_result(output)
     code = EXIT_FOUND if result["status"] == "found" else EXIT_NO_PATH
     return Outcome(

@@ -7,22 +7,18 @@ Dask cluster instead of the local process pool.
 
 from __future__ import annotations
 
-import os
 import re
 from pathlib import Path
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from pcg.parallel import available_cpus
 from schemas.convert import RequestLimits
 
 LOCAL_EXECUTOR = "local"
 # A Dask scheduler address, protocol://host[:port], with the protocols of Dask's comm layer.
 _DASK_ADDRESS = re.compile(r"^(tcp|tls|ws|wss|ucx)://[^\s/]+$")
-
-
-def _default_workers() -> int:
-    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
 
 
 class Settings(BaseSettings):
@@ -34,7 +30,7 @@ class Settings(BaseSettings):
     port: int = Field(default=8000, ge=0, le=65535)
     data_dir: Path = Field(default=Path("data"), description="SQLite job store and job files.")
     workers: int = Field(
-        default_factory=_default_workers,
+        default_factory=available_cpus,
         ge=1,
         description="Worker processes of the local pool (a Dask cluster brings its own workers).",
     )

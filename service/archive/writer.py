@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import platform
 import time
 from collections.abc import Mapping
@@ -35,6 +34,7 @@ from mcap_protobuf.schema import build_file_descriptor_set
 import pcg
 from pcg.model import PlanOutput
 from pcg.tunnel import Tunnel, build_tunnel
+from service.atomic import atomic_file
 
 from .reader import ArchiveCorruptError, read_archive, validate_archive
 from .scenes import cspace_scenes, gait_scene, make_layout, tunnel_scene
@@ -130,8 +130,9 @@ def write_archive(
 ) -> None:
     """Write the plan archive of one job to ``path``, atomically.
 
-    The file is written as ``path.with_suffix('.mcap.tmp')`` in the same directory, fsynced and
-    renamed over ``path``: a crash leaves either no archive or a whole one under that name.
+    The file is written through :func:`service.atomic.atomic_file` (a temporary file in the
+    same directory, fsynced and renamed over ``path``): a crash leaves either no archive or a
+    whole one under that name.
 
     Parameters
     ----------
@@ -141,30 +142,9 @@ def write_archive(
     metadata : extra key-values for the ``pcg`` metadata record (nested dicts become dotted
         keys, non-strings JSON); they override the derived ones.
     """
-    path = Path(path)
-    tmp = path.with_suffix(".mcap.tmp")
     tunnel = _tunnel_of(request)
-    try:
-        with open(tmp, "wb") as stream:
-            with _ArchiveWriter(stream) as w:
-                _write_all(w, tunnel, request, output, result, metadata)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
-    _fsync_dir(path.parent)
-
-
-def _fsync_dir(directory: Path) -> None:
-    with contextlib.suppress(OSError):  # not every platform can open a directory
-        fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+    with atomic_file(Path(path)) as stream, _ArchiveWriter(stream) as w:
+        _write_all(w, tunnel, request, output, result, metadata)
 
 
 def _tunnel_of(request: Mapping[str, Any]) -> Tunnel:

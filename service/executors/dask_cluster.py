@@ -36,16 +36,11 @@ from typing import Any
 
 from distributed import Client, Event, Future, KilledWorker
 
+from service.atomic import write_bytes_atomic, write_json_atomic
 from service.executors.dask_job import TOPIC, cancel_event_name, job_key, run_job
 from service.executors.local import Event as TaskEvent
 from service.executors.local import Executor, Task, TaskDone, TaskFailed, TaskProgress, WorkerInfo
-from service.executors.worker import (
-    ARCHIVE_FILE,
-    PLAN_FILE,
-    WorkerConfig,
-    write_bytes_atomic,
-    write_json_atomic,
-)
+from service.executors.worker import ARCHIVE_FILE, PLAN_FILE, WorkerConfig
 
 log = logging.getLogger(__name__)
 

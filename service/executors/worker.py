@@ -5,7 +5,7 @@ receives ``("run", job_id, attempt, request_json, job_dir)`` messages over its p
 with ``progress`` messages, then exactly one ``done`` or ``failed`` message per task. The plan
 result goes to ``<job_dir>/plan.json`` and the MCAP archive to ``<job_dir>/archive.mcap``, both
 written atomically (temporary file, then rename), so a killed worker never leaves half a file
-under the final name.
+under the final name (:mod:`service.atomic`).
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import os
 import resource
 import signal
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -25,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from schemas.convert import RequestLimits
+from service.atomic import write_json_atomic
 
 log = logging.getLogger(__name__)
 
@@ -130,21 +130,11 @@ def load_problem(request_json: str, config: WorkerConfig) -> tuple[dict[str, Any
 
 def describe_failure(exc: Exception, job_id: str) -> str:
     """The job's error for an exception raised while planning; unexpected ones are logged."""
-    from pydantic import ValidationError
+    from service.failures import failure_message
 
-    from pcg.errors import InvalidRequest, PCGError, ProblemTooLarge, SolverFailure
-    from schemas.errors import field_errors
-
-    if isinstance(exc, ValidationError):
-        return "invalid request: " + "; ".join(str(e) for e in field_errors(exc))
-    if isinstance(exc, InvalidRequest):
-        return f"invalid request: {exc.field}: {exc.reason}"
-    if isinstance(exc, ProblemTooLarge):
-        return f"problem too large: {exc}"
-    if isinstance(exc, SolverFailure):
-        return f"solver failure: {exc}"
-    if isinstance(exc, PCGError):
-        return f"{type(exc).__name__}: {exc}"
+    message = failure_message(exc)
+    if message is not None:
+        return message
     if isinstance(exc, MemoryError):
         return "out of memory (the worker's memory limit)"
     # A bug: report it on the job, keep the worker serving.
@@ -182,21 +172,6 @@ def write_job_archive(
         return f"archive writer failed: {type(exc).__name__}: {exc}"
     return None
 
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write ``data`` as strict JSON to ``path`` via a temporary file, fsync and rename."""
-    text = json.dumps(data, allow_nan=False, separators=(",", ":"))
-    write_bytes_atomic(path, text.encode("utf-8"))
-
-
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file in the same directory, fsync and rename."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def _die_with_parent(parent_pid: int) -> None:

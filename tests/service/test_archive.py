@@ -345,7 +345,8 @@ def test_write_is_atomic(
 
     monkeypatch.setattr(os, "replace", spy)
     write_archive(path, straight.request, straight.output, straight.result, {})
-    assert renames == [(str(tmp_path / "archive.mcap.tmp"), str(path))]
+    assert [dst for _, dst in renames] == [str(path)]
+    assert Path(renames[0][0]).parent == tmp_path  # from a temporary file in the same directory
     good = path.read_bytes()
     assert straight.output.cubes is not None
     broken = dataclasses.replace(

@@ -8,7 +8,6 @@ its sibling URL ``plan.svg``.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 from uuid import UUID
@@ -19,6 +18,7 @@ from fastapi.responses import FileResponse, HTMLResponse
 from schemas.http import ErrorResponse
 from schemas.jobs import JobStatus
 from service.api.deps import SchedulerDep, StoreDep
+from service.atomic import write_bytes_atomic
 from service.executors.worker import PLAN_FILE
 from service.jobs.store import JobRecord
 
@@ -49,9 +49,7 @@ def get_plan_svg(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> File
 
         result = json.loads(plan_path.read_text(encoding="utf-8"))
         svg = render_plan_svg(json.loads(record.request), result)
-        tmp = svg_path.with_name(f".{SVG_FILE}.{os.getpid()}.tmp")
-        tmp.write_text(svg, encoding="utf-8")
-        os.replace(tmp, svg_path)
+        write_bytes_atomic(svg_path, svg.encode("utf-8"))
     return FileResponse(svg_path, media_type="image/svg+xml")
 
 
