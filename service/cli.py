@@ -1,8 +1,9 @@
 """The ``pcg`` command: ``plan`` one request, ``check`` tunnel designs, ``serve`` the HTTP API.
 
-Exit codes of ``pcg plan``: 0 a gait was found, 3 no path, 2 invalid request (one line on stderr
-naming the field and the reason), 1 the planner failed (solver failure, problem too large).
-``pcg check`` exits 0 only if every design is traversable.
+Exit codes of ``pcg plan``: 0 a gait was found, 3 proven no path, 4 undecided (neither a gait
+nor a proof within the budget), 2 invalid request (one line on stderr naming the field and the
+reason), 1 the planner failed (problem too large).
+``pcg check`` exits 0 only if every design is traversable (or undecided, with --undecided-ok).
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from typing import Any
 
 from pydantic import ValidationError
 
-EXIT_FOUND, EXIT_FAILED, EXIT_INVALID, EXIT_NO_PATH = 0, 1, 2, 3
+EXIT_FOUND, EXIT_FAILED, EXIT_INVALID, EXIT_NO_PATH, EXIT_UNDECIDED = 0, 1, 2, 3, 4
+EXIT_OF_STATUS = {"found": EXIT_FOUND, "no_path": EXIT_NO_PATH, "undecided": EXIT_UNDECIDED}
 
 log = logging.getLogger("pcg")
 
@@ -70,9 +72,12 @@ def load_request(path: str | None, example: str | None) -> dict[str, Any]:
     return data
 
 
-def plan_document(document: dict[str, Any], workers: int = 0) -> Outcome:
+def plan_document(
+    document: dict[str, Any], workers: int = 0, certify: str | None = None
+) -> Outcome:
     """Validate and plan one request document (no files written) with PlanOptions.workers =
-    ``workers`` (0: one process per CPU for large tunnels)."""
+    ``workers`` (0: one process per CPU for large tunnels); ``certify`` overrides the
+    request's field of that name."""
     from pcg.errors import PCGError
     from pcg.pipeline import plan
     from schemas.convert import output_to_result, request_to_input
@@ -81,7 +86,8 @@ def plan_document(document: dict[str, Any], workers: int = 0) -> Outcome:
 
     started = time.perf_counter()
     try:
-        problem = request_to_input(PlanRequest.model_validate(document), workers=workers)
+        fields = document if certify is None else {**document, "certify": certify}
+        problem = request_to_input(PlanRequest.model_validate(fields), workers=workers)
         output = plan(problem)
     except (ValidationError, PCGError) as exc:
         message = failure_message(exc)
@@ -89,7 +95,7 @@ def plan_document(document: dict[str, Any], workers: int = 0) -> Outcome:
             return Outcome(EXIT_INVALID, error=str(message))
         return Outcome(EXIT_FAILED, error=f"planner failed: {message}")
     result = output_to_result(output)
-    code = EXIT_FOUND if result["status"] == "found" else EXIT_NO_PATH
+    code = EXIT_OF_STATUS[result["status"]]
     return Outcome(
         code, result, seconds=time.perf_counter() - started, request=document, output=output
     )
@@ -100,9 +106,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
         document = load_request(args.request, args.example)
     except UsageError as exc:
         return _fail(EXIT_INVALID, str(exc))
-    outcome = plan_document(document, args.workers)
+    outcome = plan_document(document, args.workers, args.certify)
     if outcome.result is None:
         return _fail(outcome.code, outcome.error)
+    if outcome.code != EXIT_FOUND:
+        sys.stderr.write(f"pcg plan: {_verdict(outcome.result)}\n")
     text = json.dumps(outcome.result, indent=args.indent, allow_nan=False)
     if args.output:
         Path(args.output).write_text(text + "\n", encoding="utf-8")
@@ -128,13 +136,14 @@ def cmd_check(args: argparse.Namespace) -> int:
         from pcg.parallel import process_context
 
         with ProcessPoolExecutor(processes, mp_context=process_context()) as pool:
-            outcomes = pool.map(check_one, names, [1] * len(names))
+            outcomes = pool.map(check_one, names, [1] * len(names), [args.certify] * len(names))
             cases = _report(names, outcomes)
     else:
-        cases = _report(names, (check_one(name, args.workers) for name in names))
+        cases = _report(names, (check_one(name, args.workers, args.certify) for name in names))
     if args.junit:
-        Path(args.junit).write_bytes(junit_xml(cases))
-    return 0 if all(o.code == EXIT_FOUND for _, o in cases) else 1
+        Path(args.junit).write_bytes(junit_xml(cases, args.undecided_ok))
+    accepted = {EXIT_FOUND, EXIT_UNDECIDED} if args.undecided_ok else {EXIT_FOUND}
+    return 0 if all(o.code in accepted and o.result is not None for _, o in cases) else 1
 
 
 def check_processes(workers: int, designs: int) -> int:
@@ -146,10 +155,10 @@ def check_processes(workers: int, designs: int) -> int:
     return max(1, min(wanted, designs)) if designs > 1 else 1
 
 
-def check_one(name: str, workers: int) -> Outcome:
+def check_one(name: str, workers: int, certify: str | None = None) -> Outcome:
     """Plan one design file for ``pcg check``; the outcome without the bulky pipeline output."""
     try:
-        outcome = plan_document(load_request(name, None), workers)
+        outcome = plan_document(load_request(name, None), workers, certify)
     except UsageError as exc:
         return Outcome(EXIT_INVALID, error=str(exc))
     outcome.request = outcome.output = None
@@ -168,21 +177,31 @@ def _report(names: list[str], outcomes) -> list[tuple[str, Outcome]]:
 def _check_line(name: str, outcome: Outcome) -> str:
     if outcome.result is None:
         return f"ERROR {name}: {outcome.error}"
-    if outcome.code == EXIT_FOUND:
-        n = outcome.result["exchanges"]
-        return f"PASS {name}: traversable, {n} exchanges, {outcome.seconds:.2f} s"
-    return f"FAIL {name}: no path ({diagnosis_summary(outcome.result.get('diagnosis'))})"
+    label = {EXIT_FOUND: "PASS", EXIT_NO_PATH: "FAIL", EXIT_UNDECIDED: "UNDECIDED"}[outcome.code]
+    return f"{label} {name}: {_verdict(outcome.result)}, {outcome.seconds:.2f} s"
 
 
-def diagnosis_summary(diagnosis: Any, limit: int = 200) -> str:
-    """One line out of a no-path diagnosis: its message if it has one, else compact JSON."""
-    if isinstance(diagnosis, dict):
-        for key in ("summary", "message", "reason"):
-            if isinstance(diagnosis.get(key), str):
-                return _one_line(diagnosis[key], limit)
-    if diagnosis is None:
-        return "no diagnosis"
-    return _one_line(json.dumps(diagnosis, separators=(",", ":"), default=str), limit)
+def _verdict(result: dict[str, Any]) -> str:
+    """One phrase for a result: "traversable (13 exchanges, optimal >= 12)", "NOT traversable
+    (proven at cells of 3.75; ...)" or "undecided (time budget): ..."."""
+    status = result["status"]
+    if status == "found":
+        certificate = result.get("certificate")
+        n = result["exchanges"]
+        if certificate is None:
+            return f"traversable ({n} exchanges, no bound: certify off)"
+        if certificate["optimal"]:
+            return f"traversable ({n} exchanges, optimal)"
+        return f"traversable ({n} exchanges, optimal >= {certificate['lower_bound']})"
+    if status == "no_path":
+        proof = result.get("proof") or {}
+        return (
+            f"NOT traversable (proven at cells of {proof.get('resolution', 0):.3g}; the start "
+            f"reaches only walls {proof.get('reached_walls')})"
+        )
+    undecided = result.get("undecided") or {}
+    reason = str(undecided.get("reason", "unknown")).replace("_", " ")
+    return f"undecided ({reason}): {_one_line(str(undecided.get('message', '')), 200)}"
 
 
 def _one_line(text: str, limit: int) -> str:
@@ -190,16 +209,20 @@ def _one_line(text: str, limit: int) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def junit_xml(cases: Sequence[tuple[str, Outcome]]) -> bytes:
-    """A JUnit XML report: one testsuite, one testcase per design file."""
-    failures = sum(1 for _, o in cases if o.result is not None and o.code != EXIT_FOUND)
-    errors = sum(1 for _, o in cases if o.result is None)
+def junit_xml(cases: Sequence[tuple[str, Outcome]], undecided_ok: bool = False) -> bytes:
+    """A JUnit XML report: one testsuite, one testcase per design file. A proven "no path" is a
+    failure; an undecided design is an error (skipped with ``undecided_ok``), as is an invalid
+    one."""
+    failures = sum(1 for _, o in cases if o.result is not None and o.code == EXIT_NO_PATH)
+    undecided = sum(1 for _, o in cases if o.result is not None and o.code == EXIT_UNDECIDED)
+    errors = sum(1 for _, o in cases if o.result is None) + (0 if undecided_ok else undecided)
     suite = ET.Element(
         "testsuite",
         name="pcg check",
         tests=str(len(cases)),
         failures=str(failures),
         errors=str(errors),
+        skipped=str(undecided if undecided_ok else 0),
         time=f"{sum(o.seconds for _, o in cases):.3f}",
     )
     for name, outcome in cases:
@@ -208,13 +231,19 @@ def junit_xml(cases: Sequence[tuple[str, Outcome]]) -> bytes:
         )
         if outcome.result is None:
             ET.SubElement(case, "error", message=outcome.error, type="invalid").text = outcome.error
-        elif outcome.code != EXIT_FOUND:
-            summary = diagnosis_summary(outcome.result.get("diagnosis"), limit=1000)
-            node = ET.SubElement(case, "failure", message=f"no path: {summary}", type="no_path")
-            node.text = json.dumps(outcome.result.get("diagnosis"), indent=1, default=str)
+        elif outcome.code == EXIT_NO_PATH:
+            verdict = _verdict(outcome.result)
+            node = ET.SubElement(case, "failure", message=verdict, type="no_path")
+            evidence = {k: outcome.result.get(k) for k in ("proof", "diagnosis")}
+            node.text = json.dumps(evidence, indent=1, default=str)
+        elif outcome.code == EXIT_UNDECIDED:
+            verdict = _verdict(outcome.result)
+            kind = "skipped" if undecided_ok else "error"
+            node = ET.SubElement(case, kind, message=verdict, type="undecided")
+            node.text = json.dumps(outcome.result.get("undecided"), indent=1, default=str)
         else:
             out = ET.SubElement(case, "system-out")
-            out.text = f"{outcome.result['exchanges']} exchanges"
+            out.text = _verdict(outcome.result)
     root = ET.Element("testsuites")
     root.append(suite)
     ET.indent(root)
@@ -284,12 +313,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--svg", metavar="PLAN.svg", help="also draw the plan")
     p.add_argument("--indent", type=int, default=None, help="pretty-print the JSON")
     p.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
+    p.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
     p.set_defaults(func=cmd_plan)
 
     c = sub.add_parser("check", help="plan tunnel designs; exit 0 only if all are traversable")
     c.add_argument("files", nargs="+", metavar="FILE")
     c.add_argument("--junit", metavar="REPORT.xml", help="write a JUnit XML report")
     c.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
+    c.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
+    c.add_argument(
+        "--undecided-ok",
+        action="store_true",
+        help="accept undecided designs (exit 0; skipped in the JUnit report)",
+    )
     c.set_defaults(func=cmd_check)
 
     s = sub.add_parser("serve", help="run the HTTP service (settings also from PCG_* variables)")
@@ -307,6 +343,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--log-level")
     s.set_defaults(func=cmd_serve)
     return parser
+
+
+CERTIFY_CHOICES = ("bound", "optimal", "off")
+CERTIFY_HELP = (
+    "override the request's certify: a lower bound on the exchanges (bound, default), refine "
+    "until it proves the gait optimal (optimal), or none (off)"
+)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

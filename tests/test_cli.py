@@ -14,6 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 from plan_checker import assert_valid_plan  # noqa: E402
+from tunnels import GAP  # noqa: E402
 
 from pcg.parallel import available_cpus  # noqa: E402
 from schemas.examples import example_names, load_example  # noqa: E402
@@ -50,11 +51,25 @@ def test_plan_writes_outputs(tmp_path, capsys):
     assert "<svg" in svg.read_text()
 
 
-def test_no_path_exits_3(tmp_path, capsys):
-    request = _write(tmp_path / "req.json", {**load_example("straight"), "cubes_per_cell": 2})
+def test_proven_no_path_exits_3(tmp_path, capsys):
+    request = _write(tmp_path / "req.json", GAP)
     assert main(["plan", str(request)]) == 3
-    plan = json.loads(capsys.readouterr().out)
+    captured = capsys.readouterr()
+    plan = json.loads(captured.out)
     assert plan["status"] == "no_path" and plan["steps"] == []
+    assert plan["proof"]["kind"] == "disconnected" and plan["proof"]["reached_walls"] == [1, 2]
+    assert captured.err.startswith("pcg plan: NOT traversable (proven at cells of ")
+
+
+def test_undecided_exits_4(tmp_path, capsys):
+    # Two cubes per set lose the straight tunnel's gait, and the outer cover proves nothing.
+    request = _write(tmp_path / "req.json", {**load_example("straight"), "cubes_per_cell": 2})
+    assert main(["plan", str(request)]) == 4
+    captured = capsys.readouterr()
+    plan = json.loads(captured.out)
+    assert plan["status"] == "undecided" and plan["proof"] is None
+    assert plan["undecided"]["reason"] == "cubes" and plan["undecided"]["lower_bound"] >= 1
+    assert captured.err.startswith("pcg plan: undecided (cubes): ")
 
 
 @pytest.mark.parametrize(
@@ -107,33 +122,44 @@ def test_console_entry_point_subprocess(tmp_path):
 
 def test_check_with_junit(tmp_path, capsys):
     good = _write(tmp_path / "good.json", {**load_example("straight"), "cubes_per_cell": 10})
-    blocked = _write(tmp_path / "blocked.json", {**load_example("straight"), "cubes_per_cell": 2})
+    blocked = _write(tmp_path / "blocked.json", GAP)
+    unsure = _write(tmp_path / "unsure.json", {**load_example("straight"), "cubes_per_cell": 2})
     broken = _write(tmp_path / "broken.json", {**load_example("straight"), "friction": 0})
     report = tmp_path / "report.xml"
-    code = main(["check", str(good), str(blocked), str(broken), "--junit", str(report)])
-    assert code == 1
+    names = [str(good), str(blocked), str(unsure), str(broken)]
+    assert main(["check", *names, "--junit", str(report)]) == 1
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == 3
-    assert lines[0].startswith(f"PASS {good}: traversable, ") and lines[0].endswith(" s")
-    assert lines[1].startswith(f"FAIL {blocked}: no path (")
-    assert lines[2].startswith(f"ERROR {broken}: invalid request: friction")
+    assert len(lines) == 4
+    assert lines[0].startswith(f"PASS {good}: traversable (") and lines[0].endswith(" s")
+    assert "exchanges, optimal" in lines[0]
+    assert lines[1].startswith(f"FAIL {blocked}: NOT traversable (proven at cells of ")
+    assert lines[2].startswith(f"UNDECIDED {unsure}: undecided (cubes): ")
+    assert lines[3].startswith(f"ERROR {broken}: invalid request: friction")
 
     suite = ET.parse(report).getroot().find("testsuite")
     assert suite is not None
-    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("3", "1", "1")
+    counts = (suite.get("tests"), suite.get("failures"), suite.get("errors"), suite.get("skipped"))
+    assert counts == ("4", "1", "2", "0")
     cases = {c.get("name"): c for c in suite.findall("testcase")}
     assert cases[str(good)].find("failure") is None and cases[str(good)].find("error") is None
-    assert cases[str(blocked)].find("failure") is not None
-    assert cases[str(broken)].find("error") is not None
+    assert cases[str(blocked)].find("failure").get("type") == "no_path"
+    assert cases[str(unsure)].find("error").get("type") == "undecided"
+    assert cases[str(broken)].find("error").get("type") == "invalid"
 
     assert main(["check", str(good)]) == 0
+    assert main(["check", str(good), str(unsure)]) == 1
+    capsys.readouterr()
+    # Teams that accept "undecided" pass it, and the report skips it.
+    assert main(["check", str(good), str(unsure), "--undecided-ok", "--junit", str(report)]) == 0
+    suite = ET.parse(report).getroot().find("testsuite")
+    assert (suite.get("errors"), suite.get("skipped")) == ("0", "1")
 
 
 def test_check_plans_designs_side_by_side_with_the_same_verdicts(tmp_path, capsys):
     designs = [
         _write(tmp_path / f"d{k}.json", {**load_example(name), "cubes_per_cell": p})
-        for k, (name, p) in enumerate([("straight", 10), ("bend", 10), ("straight", 2)])
-    ]
+        for k, (name, p) in enumerate([("straight", 10), ("bend", 10)])
+    ] + [_write(tmp_path / "d2.json", GAP)]
     names = [str(d) for d in designs]
     assert check_processes(0, 3) == min(3, available_cpus()) and check_processes(4, 1) == 1
     verdicts = {}
