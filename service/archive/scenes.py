@@ -400,3 +400,30 @@ def gait_scene(
     # Clear what the previous step drew (its entities are older than this message).
     wipe = SceneEntityDeletion(timestamp=Timestamp(seconds=index), type=SceneEntityDeletion.ALL)
     return SceneUpdate(deletions=[wipe], entities=[robot, cspace])
+
+
+_REACHED_RGBA = (0.17, 0.63, 0.17, 1.0)
+_BLOCKED_RGBA = (0.84, 0.15, 0.16, 1.0)
+
+
+def proof_scene(tunnel: Tunnel, reached_walls: Sequence[int], layout: VizLayout) -> SceneUpdate:
+    """Where a design is blocked: the walls the proof's reachable region touches in green, the
+    walls it never reaches in red (``reached_walls`` 1-based)."""
+    k = layout.scale
+    reached: list[Point3] = []
+    blocked: list[Point3] = []
+    for i in range(tunnel.n_walls):
+        ends = [_at(tunnel.start[i] * k, 0.01), _at(tunnel.end[i] * k, 0.01)]
+        (reached if i + 1 in set(reached_walls) else blocked).extend(ends)
+    lines = []
+    if reached:
+        lines.append(_line(reached, _REACHED_RGBA, 8.0, LinePrimitive.LINE_LIST))
+    if blocked:
+        lines.append(_line(blocked, _BLOCKED_RGBA, 8.0, LinePrimitive.LINE_LIST))
+    entity = _entity(
+        "proof/walls",
+        0,
+        {"reached_walls": ",".join(str(w) for w in reached_walls)},
+        lines=lines,
+    )
+    return SceneUpdate(entities=[entity])

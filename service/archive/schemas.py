@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from schemas.archive import ProofMessage
+
 TOPIC_REQUEST = "/pcg/request"
 TOPIC_CELLS = "/pcg/cells"
 TOPIC_CUBES = "/pcg/cubes"
@@ -18,9 +20,11 @@ TOPIC_GAIT = "/pcg/gait"
 TOPIC_VIZ_TUNNEL = "/viz/tunnel"
 TOPIC_VIZ_CSPACE = "/viz/cspace"
 TOPIC_VIZ_GAIT = "/viz/gait"
+TOPIC_PROOF = "/pcg/proof"
+TOPIC_VIZ_PROOF = "/viz/proof"
 
-JSON_TOPICS = (TOPIC_REQUEST, TOPIC_CELLS, TOPIC_CUBES, TOPIC_GRAPH, TOPIC_GAIT)
-VIZ_TOPICS = (TOPIC_VIZ_TUNNEL, TOPIC_VIZ_CSPACE, TOPIC_VIZ_GAIT)
+JSON_TOPICS = (TOPIC_REQUEST, TOPIC_CELLS, TOPIC_CUBES, TOPIC_GRAPH, TOPIC_GAIT, TOPIC_PROOF)
+VIZ_TOPICS = (TOPIC_VIZ_TUNNEL, TOPIC_VIZ_CSPACE, TOPIC_VIZ_GAIT, TOPIC_VIZ_PROOF)
 ALL_TOPICS = JSON_TOPICS + VIZ_TOPICS
 
 SCENE_UPDATE = "foxglove.SceneUpdate"
@@ -39,6 +43,7 @@ SCHEMA_NAMES = {
     TOPIC_CUBES: "pcg.CubeBatch",
     TOPIC_GRAPH: "pcg.SubcubeGraphPart",
     TOPIC_GAIT: "pcg.GaitStep",
+    TOPIC_PROOF: "pcg.Proof",
 }
 
 _DRAFT = "https://json-schema.org/draft/2020-12/schema"
@@ -331,6 +336,7 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
     TOPIC_CUBES: CUBES_SCHEMA,
     TOPIC_GRAPH: GRAPH_SCHEMA,
     TOPIC_GAIT: GAIT_SCHEMA,
+    TOPIC_PROOF: ProofMessage.model_json_schema(),
 }
 
 LIMB_COLORS: tuple[tuple[float, float, float, float], ...] = (

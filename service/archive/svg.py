@@ -52,10 +52,13 @@ def render_plan_svg(request: dict, result: dict) -> str:
         _draw_tunnel(ax, tunnel, radius)
         if steps:
             _draw_gait(ax, tunnel, steps, radius)
-            title = f"PCG plan: {len(steps) - 1} foothold exchanges"
+            title = f"PCG plan: {len(steps) - 1} foothold exchanges{_bound_text(result)}"
         else:
+            proof = result.get("proof")
+            if proof:
+                _draw_blocked(ax, tunnel, proof.get("reached_walls") or [])
             _draw_terminals(ax, tunnel, request, radius)
-            title = f"PCG plan: {result.get('status', 'no_path').replace('_', ' ')}"
+            title = f"PCG plan: {_no_gait_text(result)}"
         ax.set_title(title)
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, color="#eeeeee", linewidth=0.6)
@@ -70,6 +73,31 @@ def render_plan_svg(request: dict, result: dict) -> str:
         buf = io.StringIO()
         fig.savefig(buf, format="svg", metadata={"Date": None})
     return buf.getvalue()
+
+
+def _bound_text(result: dict) -> str:
+    certificate = result.get("certificate")
+    if not certificate:
+        return ""
+    if certificate.get("optimal"):
+        return " (proven optimal)"
+    return f" (proven lower bound {certificate.get('lower_bound')})"
+
+
+def _no_gait_text(result: dict) -> str:
+    if result.get("status") == "no_path":
+        proof = result.get("proof") or {}
+        return f"no path (proven at cells of {float(proof.get('resolution', 0)):.3g})"
+    undecided = result.get("undecided") or {}
+    return f"undecided ({str(undecided.get('reason', '')).replace('_', ' ')})"
+
+
+def _draw_blocked(ax, tunnel: Tunnel, reached_walls: list[int]) -> None:
+    """The proof's reach: walls it touches in green, the walls past the block in red."""
+    for i in range(tunnel.n_walls):
+        color = "#2ca02c" if i + 1 in reached_walls else "#d62728"
+        a, b = tunnel.start[i], tunnel.end[i]
+        ax.plot([a[0], b[0]], [a[1], b[1]], color=color, lw=5, alpha=0.35, zorder=1)
 
 
 def _figsize(tunnel: Tunnel, radius: float) -> tuple[float, float]:

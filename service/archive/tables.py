@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import orjson
 
-from pcg.model import Boxes, GraphRecord, PlanOutput, Stats
+from pcg.model import Boxes, GraphRecord, PlanOutput, Proof, Stats
 from pcg.tunnel import Tunnel
 
 from .schemas import MAX_MESSAGE_BYTES
@@ -233,3 +233,25 @@ def _parts(header: dict[str, Any], tables: Sequence[_Table]) -> Iterator[bytes]:
         for u, table in enumerate(tables):
             message[table.key] = table.block(lo, hi) if u == t else table.block(0, 0)
         yield _dumps_np(message)
+
+
+MAX_PROOF_BOXES = 20_000
+"""The /pcg/proof message lists at most this many boxes of the reachable region."""
+
+
+def proof_message(proof: Proof, n_walls: int) -> dict[str, Any]:
+    """The /pcg/proof message (schemas.archive.ProofMessage) of a proof of no path."""
+    k = min(MAX_PROOF_BOXES, int(proof.lower.shape[0]))
+    reached = [int(w) for w in proof.reached_walls]
+    return {
+        "kind": proof.kind,
+        "resolution": float(proof.resolution),
+        "boxes": int(proof.boxes),
+        "reached_walls": reached,
+        "never_reached_walls": [w for w in range(1, n_walls + 1) if w not in reached],
+        "reached_boxes": int(proof.lower.shape[0]),
+        "lower": _finite("proof.lower", proof.lower[:k]).tolist(),
+        "upper": _finite("proof.upper", proof.upper[:k]).tolist(),
+        "walls": (np.asarray(proof.walls[:k], dtype=int) + 1).tolist(),
+        "truncated": k < proof.lower.shape[0],
+    }

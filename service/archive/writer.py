@@ -37,7 +37,7 @@ from pcg.tunnel import Tunnel, build_tunnel
 from service.atomic import atomic_file
 
 from .reader import ArchiveCorruptError, read_archive, validate_archive
-from .scenes import cspace_scenes, gait_scene, make_layout, tunnel_scene
+from .scenes import cspace_scenes, gait_scene, make_layout, proof_scene, tunnel_scene
 from .schemas import (
     JSON_SCHEMAS,
     JSON_TOPICS,
@@ -48,13 +48,15 @@ from .schemas import (
     TOPIC_CUBES,
     TOPIC_GAIT,
     TOPIC_GRAPH,
+    TOPIC_PROOF,
     TOPIC_REQUEST,
     TOPIC_VIZ_CSPACE,
     TOPIC_VIZ_GAIT,
+    TOPIC_VIZ_PROOF,
     TOPIC_VIZ_TUNNEL,
     VIZ_TOPICS,
 )
-from .tables import cell_messages, cube_messages, dumps, graph_messages
+from .tables import cell_messages, cube_messages, dumps, graph_messages, proof_message
 
 __all__ = [
     "ArchiveCorruptError",
@@ -176,6 +178,9 @@ def _write_all(
         w.scene(TOPIC_VIZ_CSPACE, update)
     for k in range(len(steps)):
         w.scene(TOPIC_VIZ_GAIT, gait_scene(k, steps, tunnel, radius, layout), float(k))
+    if output.proof is not None:
+        w.json(TOPIC_PROOF, dumps(proof_message(output.proof, tunnel.n_walls)))
+        w.scene(TOPIC_VIZ_PROOF, proof_scene(tunnel, output.proof.reached_walls, layout))
     meta = _derived_metadata(request, output, result)
     meta.update(layout.as_metadata())
     meta["archive.write_seconds"] = f"{time.perf_counter() - t0:.6f}"

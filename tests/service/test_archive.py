@@ -29,9 +29,11 @@ from service.archive.schemas import (
     TOPIC_CUBES,
     TOPIC_GAIT,
     TOPIC_GRAPH,
+    TOPIC_PROOF,
     TOPIC_REQUEST,
     TOPIC_VIZ_CSPACE,
     TOPIC_VIZ_GAIT,
+    TOPIC_VIZ_PROOF,
     TOPIC_VIZ_TUNNEL,
     VIZ_TOPICS,
 )
@@ -202,7 +204,8 @@ def test_json_channels_are_described_by_their_schemas(planned: Planned) -> None:
         assert archive["channels"][topic]["message_encoding"] == "json"
         assert json.loads(schema.data) == JSON_SCHEMAS[topic]
         validator = jsonschema_rs.validator_for(JSON_SCHEMAS[topic])
-        assert archive[topic], topic
+        # A proof is only written with status "no_path": test_proof_archive covers it.
+        assert archive[topic] or topic == TOPIC_PROOF, topic
         for message in archive[topic]:
             errors = [e.message for e in validator.iter_errors(message)]
             assert not errors, (topic, errors[:3])
@@ -330,6 +333,26 @@ def test_no_path_archive_has_no_gait(straight: Planned, tmp_path: Path) -> None:
     assert archive[TOPIC_GAIT] == [] and archive.get(TOPIC_VIZ_GAIT, []) == []
     assert archive["metadata"]["pcg"]["status"] == "no_path"
     assert json.loads(archive["metadata"]["pcg"]["diagnosis"]) == {"reason": "test"}
+
+
+def test_proof_archive_shows_where_the_design_is_blocked(tmp_path: Path) -> None:
+    from tunnels import GAP  # two corridors 200 apart: proven impassable
+
+    output = plan(request_to_input(PlanRequest.model_validate(GAP)))
+    assert output.status == "no_path" and output.proof is not None
+    result = output_to_result(output)
+    path = tmp_path / "proof.mcap"
+    write_archive(path, GAP, output, result, {})
+    archive = read_archive(path)
+    (message,) = archive[TOPIC_PROOF]
+    errors = list(jsonschema_rs.validator_for(JSON_SCHEMAS[TOPIC_PROOF]).iter_errors(message))
+    assert not errors, [e.message for e in errors[:3]]
+    assert message["reached_walls"] == [1, 2] and message["never_reached_walls"] == [3, 4]
+    assert message["reached_boxes"] == len(message["lower"]) > 0 and not message["truncated"]
+    # Every box of the reachable region lies on the start corridor's walls.
+    assert {w for box in message["walls"] for w in box} <= {1, 2}
+    assert len(archive[TOPIC_VIZ_PROOF]) == 1
+    assert validate_archive(path)[TOPIC_VIZ_PROOF] == 1
 
 
 def test_write_is_atomic(

@@ -17,9 +17,16 @@
 
   const summary = document.getElementById("summary");
   const diagnosis = result.diagnosis;
+  const cert = result.certificate;
+  const bound = !cert ? "" : cert.optimal
+    ? " (proven optimal)"
+    : ` (proven lower bound ${cert.lower_bound})`;
+  const verdict = result.status === "no_path"
+    ? "No path (proven)"
+    : `Undecided (${result.undecided ? result.undecided.reason : "unknown"})`;
   summary.textContent = result.status === "found"
-    ? `${result.exchanges} foothold exchanges, ${steps.length} postures`
-    : `No path${diagnosis && diagnosis.message ? ": " + diagnosis.message : ""}`;
+    ? `${result.exchanges} foothold exchanges${bound}, ${steps.length} postures`
+    : `${verdict}${diagnosis && diagnosis.message ? ": " + diagnosis.message : ""}`;
   if (diagnosis) {
     const details = document.createElement("details");
     const title = document.createElement("summary");
