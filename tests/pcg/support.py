@@ -1,64 +1,56 @@
 """Helpers of the pcg tests: contract JSON <-> pcg data, and running plans through the checker.
 
-``request_to_input`` / ``output_to_result`` are small local converters (the contract's request
-and plan dicts); the lead may switch them to ``schemas.convert``. Every plan a test produces
-goes through ``plan_checked``, which runs the independent checker (tests/plan_checker.py) on it.
-Access to pipeline internals (the sets and cubes of a tunnel) is wrapped here, so that a change
-of those internals is fixed in one place.
+Requests become ``PlanInput`` and outputs become plan dicts through ``schemas.convert``, the
+conversions the CLI and the service use (the request is validated by ``schemas.request`` on the
+way). Every plan a test produces goes through ``plan_checked``, which runs the independent
+checker (tests/plan_checker.py) on it. Access to pipeline internals (the sets and cubes of a
+tunnel) is wrapped here, so that a change of those internals is fixed in one place.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 from plan_checker import check_plan
 
-from pcg.model import PlanInput, PlanOptions, PlanOutput, Step
+from pcg.model import PlanInput, PlanOptions, PlanOutput, Stats, Step
 from pcg.pipeline import plan
 from pcg.tunnel import Tunnel, build_tunnel
+from schemas import convert
+from schemas.request import PlanRequest
 
-OPTION_FIELDS = ("min_segment_fraction", "arrangement")
+# PlanOptions that schemas.convert takes from a deployment's RequestLimits.
+LIMIT_FIELDS = ("max_subcubes", "max_grid_boxes")
+
+
+def request_to_input(request: dict, **options) -> PlanInput:
+    """PlanInput of a contract request, by ``schemas.convert.request_to_input``; ``options``
+    override PlanOptions (e.g. max_subcubes, max_graph_edges, workers). Unlike the service
+    (workers = 1), ``workers`` keeps PlanOptions' default unless given."""
+    workers = options.pop("workers", PlanOptions().workers)
+    limits = convert.RequestLimits(**{k: options.pop(k) for k in LIMIT_FIELDS if k in options})
+    problem = convert.request_to_input(PlanRequest.model_validate(request), limits, workers)
+    if options:
+        problem = dataclasses.replace(
+            problem, options=dataclasses.replace(problem.options, **options)
+        )
+    return problem
 
 
 def walls_array(request: dict) -> np.ndarray:
     """(n, 2, 2) wall array of a request's ``tunnel.walls``."""
-    walls = request["tunnel"]["walls"]
-    return np.array([[w["start"], w["end"]] for w in walls], dtype=float).reshape(-1, 2, 2)
-
-
-def request_to_input(request: dict, **options) -> PlanInput:
-    """PlanInput of a contract request; PlanOptions come from the request's optional fields
-    (min_segment_fraction, arrangement) and ``options`` (e.g. max_subcubes)."""
-    opts = {k: request[k] for k in OPTION_FIELDS if k in request}
-    opts.update(options)
-    return PlanInput(
-        walls=walls_array(request),
-        friction=request["friction"],
-        robot_radius=request["robot_radius"],
-        start=np.asarray(request["start"], dtype=float),
-        target=np.asarray(request["target"], dtype=float),
-        cubes_per_cell=request.get("cubes_per_cell", "auto"),
-        options=PlanOptions(**opts),
-    )
-
-
-def _step(step: Step) -> dict:
-    return {
-        "footholds": [float(x) for x in np.asarray(step.footholds, float).reshape(3)],
-        "points": np.asarray(step.points, float).reshape(3, 2).tolist(),
-        "walls": [int(w) for w in step.walls],
-        "moved_limb": None if step.moved_limb is None else int(step.moved_limb),
-        "segments": np.asarray(step.segments, float).reshape(3, 2).tolist(),
-    }
+    return request_to_input(request).walls
 
 
 def output_to_result(output: PlanOutput) -> dict:
-    """The contract plan dict (status, exchanges, steps, diagnosis) of a pipeline output."""
-    return {
-        "status": output.status,
-        "exchanges": output.exchanges,
-        "steps": [_step(s) for s in output.steps],
-        "diagnosis": output.diagnosis,
-    }
+    """The contract plan dict of a pipeline output (``schemas.convert.output_to_result``)."""
+    return convert.output_to_result(output)
+
+
+def steps_to_result(steps: list[Step]) -> dict:
+    """The contract plan dict of a gait's steps (status "found")."""
+    return output_to_result(PlanOutput("found", steps, Stats()))
 
 
 def run(request: dict, **options) -> tuple[PlanOutput, dict]:
