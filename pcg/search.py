@@ -106,7 +106,8 @@ def index_cubes(
         keys = box_walls[members, others[0]] * n_walls + box_walls[members, others[1]]
         order = np.argsort(keys, kind="stable")
         uniq, first = np.unique(keys[order], return_index=True)
-        by_key.append(dict(zip(uniq.tolist(), np.split(members[order], first[1:]), strict=True)))
+        groups = np.split(members[order], first[1:]) if uniq.size else []
+        by_key.append(dict(zip(uniq.tolist(), groups, strict=True)))
     # A cube's wall group for limb a holds the cube itself, so sources and targets are one set.
     combos, targets = [], []
     for a in range(3):
