@@ -1,9 +1,13 @@
-"""Step 4 (pcg.search): the implicit search over cubes against the paper's full sub-cube graph.
+"""Step 4 (pcg.search): the implicit search over cubes against the paper's full sub-cube graph
+and the brute-force optimum.
 
 On tunnels small enough for the full arrangement, PlanOptions(arrangement="lazy") and
 arrangement="full" must give the same number of exchanges (or both no_path). Start and target
 postures come from the examples' generators and from centres of the tunnel's own cubes (so that
-gaits exist even for small p).
+gaits exist even for small p). A gait in cubes is a real gait (the checker accepts it), so it
+never takes fewer exchanges than the brute-force reference (tests/reference_planner.py) on a
+grid of the exact feasible set, and a gait exists only where the reference finds one. At
+SWEEP_SPACING the reference gives the same counts as at spacing 3 on all these requests.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from tunnels import (
 )
 
 PS = (2, 3, 4, 5)
+SWEEP_SPACING = 5.0
 
 
 @functools.cache
@@ -52,11 +57,21 @@ def exchanges_both(req: dict) -> dict[str, int | None]:
     return out
 
 
+def no_shorter_than_the_reference(req: dict, exchanges: int | None) -> bool:
+    """A found gait takes at least the reference's exchanges (and then the reference has one)."""
+    if exchanges is None:
+        return True
+    best = reference_exchanges(with_mode(req, "auto"), SWEEP_SPACING)
+    return best is not None and exchanges >= best
+
+
 @pytest.mark.parametrize("p", PS)
 @pytest.mark.parametrize("name", ["straight", "cone", "narrow"])
 def test_lazy_matches_full_on_the_generated_postures(name, p):
-    got = exchanges_both(with_mode(natural(name), p))
+    req = with_mode(natural(name), p)
+    got = exchanges_both(req)
     assert got["lazy"] == got["full"], got
+    assert no_shorter_than_the_reference(req, got["lazy"]), got
 
 
 @functools.cache
@@ -84,13 +99,12 @@ def centre_pairs(name: str, p: int, count: int = 8) -> list[dict]:
 @pytest.mark.parametrize("p", PS)
 @pytest.mark.parametrize("name", ["straight", "cone", "narrow"])
 def test_lazy_matches_full_between_cube_centres(name, p):
-    mismatches, found = [], 0
+    mismatches = []
     for req in centre_pairs(name, p):
         got = exchanges_both(req)
-        found += got["lazy"] is not None
-        if got["lazy"] != got["full"]:
+        if got["lazy"] != got["full"] or not no_shorter_than_the_reference(req, got["lazy"]):
             mismatches.append(f"{got}: {json.dumps(req)}")
-    assert not mismatches, "lazy != full:\n" + "\n".join(mismatches)
+    assert not mismatches, "lazy != full, or shorter than the reference:\n" + "\n".join(mismatches)
 
 
 def test_centre_pairs_do_find_gaits():
@@ -103,50 +117,76 @@ def test_centre_pairs_do_find_gaits():
     assert found >= 8
 
 
-# --------------------------------------------------------------- known disagreements, minimal
+# ------------------------------------------------- small cases against the brute-force optimum
+#
+# tests/reference_planner.py searches a grid of the exact feasible set; at the spacings used here
+# its count does not change between spacing 5 and 2, so it is taken as the optimum. A gait in
+# cubes is a real gait (the checker accepts it), so it can never take fewer exchanges than the
+# optimum; the literal searches may take more, since the cubes cover only part of each set.
+
+
+def optimum(req: dict) -> int | None:
+    """The reference count, asserted stable between grid spacings 5 and 2."""
+    req = with_mode(req, "auto")  # the reference ignores the mode: one cache entry for all p
+    coarse, fine = reference_exchanges(req, 5.0), reference_exchanges(req, 2.0)
+    assert coarse == fine, (coarse, fine)
+    return fine
 
 
 @pytest.mark.parametrize("p", [2, 5, 10])
 def test_a_one_limb_move_takes_one_exchange_in_both_searches(p):
-    # Only limb 3 moves, from (40, 30) to (40, 40); limbs 1, 2 brace it throughout. The
-    # reference and the automatic mode take 1 exchange. The full graph joins S and T only
-    # through sub-cubes, so it needs >= 2 exchanges (one of them a null move: a limb lifted
-    # and put back on its own foothold), or finds nothing.
+    # Only limb 3 moves, from height 30 to 40 on wall 2, while limbs 1 and 2 stay braced. Both
+    # searches move limb 3 straight from S to T: one exchange, the optimum (S and T differ).
     req = with_mode(request(STRAIGHT_WALLS, [280, 310, 330], [280, 310, 340]), p)
-    assert reference_exchanges(req, 5.0) == 1
-    assert plan_checked(with_mode(req, "auto"))[0].exchanges == 1
+    assert optimum(req) == 1
     assert exchanges_both(req) == {"lazy": 1, "full": 1}
+    assert plan_checked(with_mode(req, "auto"))[0].exchanges == 1
 
 
-def test_a_limb_may_be_re_placed_inside_its_own_sub_cube():
-    # p = 5: the lazy search moves limb 3 from its start (40, 30) to the target (40, 50) within
-    # the same cube cell; the full graph has no self-loops, so a limb still on its start
-    # foothold cannot be re-placed inside its own sub-cube, and the gait gets longer.
-    req = with_mode(request(STRAIGHT_WALLS, [280, 310, 330], [280, 330, 350]), 5)
-    assert exchanges_both(req) == {"lazy": 5, "full": 5}
+@pytest.mark.parametrize("p", [5, 10])
+def test_two_limb_moves_take_longer_in_cubes_than_the_optimum(p):
+    # Limbs 2 and 3 each move up 20 on wall 2 (optimum: 2 exchanges). The searches agree with
+    # each other, and their gait is longer than the optimum (5 exchanges when this was
+    # written): a limb can only be placed where the p cubes of a set reach. The automatic
+    # mode (grid boxes, long strides) finds the optimum.
+    req = with_mode(request(STRAIGHT_WALLS, [280, 310, 330], [280, 330, 350]), p)
+    best = optimum(req)
+    assert best == 2
+    got = exchanges_both(req)
+    assert got["lazy"] == got["full"] and got["lazy"] > best, got
+    assert plan_checked(with_mode(req, "auto"))[0].exchanges == best
 
 
-def test_full_graph_does_not_connect_through_slivers():
-    # Cone corridor, p = 5: two cubes of different sets overlap by 5e-9 on limb 2's axis
-    # (145.929100228745 .. 145.929100233724). The full arrangement makes that sliver a
-    # sub-cube and connects through it (5 exchanges, one footpad segment 5e-9 wide); the lazy
-    # search requires an overlap of 1e-9 R = 6e-8 and needs 6.
+def test_neither_search_connects_through_slivers():
+    # Cone corridor, p = 5: cubes of different sets overlap by about 1e-8 on limb 2's axis
+    # (asserted below), less than the 1e-9 R = 6e-8 that both searches require of a shared
+    # projection. The full arrangement drops such slivers as the lazy search does, so they
+    # agree, and no footpad segment of the full search's gait is narrower than 1e-9 R.
     req = request(
         corridor(CONE_CENTRE, CONE_WIDTHS)["tunnel"]["walls"],
         [155.62588330429043, 38.761894030029836, 162.28133857794637],
         [65.77130269494037, 61.00353411631396, 139.95072355297685],
         5,
     )
+    cubes = plan_checked(req)[0].cubes
+    lo, hi = cubes.lower[:, 1], cubes.upper[:, 1]
+    overlap = np.minimum(hi[:, None], hi[None]) - np.maximum(lo[:, None], lo[None])
+    other_set = cubes.set_index[:, None] != cubes.set_index[None]
+    assert np.any((overlap > 0) & (overlap < 1e-9 * R) & other_set)
     got = exchanges_both(req)
     assert got["lazy"] == got["full"], got
+    assert got["lazy"] >= optimum(req)
     full, result = plan_checked(with_mode(req, 5, arrangement="full"))
     widths = [hi - lo for step in result["steps"][1:-1] for lo, hi in step["segments"] if hi > lo]
     assert min(widths) >= 1e-9 * R
 
 
 def test_lazy_search_reports_its_states():
-    out, _ = plan_checked(with_mode(request(STRAIGHT_WALLS, [280, 310, 330], [270, 310, 330]), 5))
-    assert out.status == "found" and out.exchanges == 3
+    # Limb 1 moves down 10; it can only be lifted once limbs 2 and 3 brace each other, which
+    # on one wall they never do: limb 2 or 3 has to cross to wall 1 and back (optimum 3).
+    req = with_mode(request(STRAIGHT_WALLS, [280, 310, 330], [270, 310, 330]), 5)
+    out, _ = plan_checked(req)
+    assert out.status == "found" and out.exchanges == optimum(req) == 3
     graph = out.graph
     assert graph.implicit
     assert out.stats.graph_nodes == len(graph.nodes) > 0
