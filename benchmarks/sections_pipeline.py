@@ -30,6 +30,8 @@ TARGET_CLI_AUTO = 5.0
 TARGET_INPROCESS_P10 = 2.0
 TARGET_SCALING = 12.0
 TARGET_MEMORY_MB = 1024.0
+# Exit codes of `pcg plan` that come with a plan result: found, proven no path, undecided.
+PLAN_EXITS = (0, 3, 4)
 
 
 # --------------------------------------------------------------------------------------------
@@ -159,11 +161,11 @@ def _run_cli(cmd_base: list[str], files: dict, results: dict, tmp: str, timeout:
             continue
         results[mode]["times"].append(time.perf_counter() - t0)
         results[mode]["codes"].append(proc.returncode)
-        if proc.returncode in (0, 3) and target.exists():
+        if proc.returncode in PLAN_EXITS and target.exists():
             plan_doc = json.loads(target.read_text(encoding="utf-8"))
             results[mode]["exchanges"] = plan_doc.get("exchanges")
             results[mode]["status"] = plan_doc.get("status")
-        elif proc.returncode not in (0, 3):
+        elif proc.returncode not in PLAN_EXITS:
             results[mode]["error"] = proc.stderr.strip()[-300:]
 
 
@@ -225,7 +227,7 @@ def section_cli(args, data, out):
         f"Whole process: `{' '.join(Path(c).name for c in cmd_base)} plan REQUEST.json -o "
         "OUT.json`, paper.json with",
         'cubes_per_cell set to 10 / "auto" (the CLI has no flag for it); wall clock incl.',
-        "interpreter start-up and imports, runs interleaved. Exit 3 = no path found.",
+        "interpreter start-up and imports, runs interleaved. Exit 3 = no path, 4 = undecided.",
         "In-process row: section 1's median stats.seconds.total (warm process).",
     ]
     emit(table("2. Whole-process CLI time (paper example)", header, rows, notes), out)
