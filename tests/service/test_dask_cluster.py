@@ -184,7 +184,7 @@ def test_twenty_jobs_complete_on_the_cluster(cluster, server_factory, tmp_path):
     requests = cheap_requests(20)
     started = time.monotonic()
     jobs = [server.submit(r) for r in requests]
-    results = {"found": 0, "no_path": 0}
+    results = {"found": 0, "no_path": 0, "undecided": 0}
     for job, request in zip(jobs, requests, strict=True):
         done = server.wait(job["id"], timeout=120, interval=0.2)
         assert done["status"] == "succeeded", done
@@ -197,7 +197,8 @@ def test_twenty_jobs_complete_on_the_cluster(cluster, server_factory, tmp_path):
         results[plan["status"]] += 1
     elapsed = time.monotonic() - started
     print(f"\n20 jobs on the cluster in {elapsed:.1f} s: {results}")
-    assert results["found"] == 15 and results["no_path"] == 5
+    # p = 5 loses the straight tunnel's gait, and the outer cover proves nothing: undecided.
+    assert results == {"found": 15, "no_path": 0, "undecided": 5}
     archive = server.client.get(f"/v1/jobs/{jobs[-1]['id']}/archive.mcap")
     assert archive.status_code == 200 and archive.content.startswith(MCAP_MAGIC)
     # The server wrote every file; the workers only returned them.
