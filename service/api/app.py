@@ -107,12 +107,17 @@ def _executor(settings: Settings) -> Executor:
     return SpawnPool(settings.workers, config, settings.cancel_grace)
 
 
+CERTIFY_SHARE_OF_TIMEOUT = 0.8
+
+
 def _worker_config(settings: Settings) -> WorkerConfig:
     return WorkerConfig(
         limits=settings.limits,
         progress_interval=settings.progress_interval,
         memory_mb=settings.worker_memory_mb,
         log_level=settings.log_level,
+        # Certification stops refining in time for the plan to finish within the job's limit.
+        time_budget=CERTIFY_SHARE_OF_TIMEOUT * settings.job_timeout,
     )
 
 

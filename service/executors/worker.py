@@ -11,6 +11,7 @@ under the final name (:mod:`service.atomic`).
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import json
 import logging
 import os
@@ -41,6 +42,7 @@ class WorkerConfig:
     progress_interval: float = 0.2
     memory_mb: int | None = None
     log_level: str = "INFO"
+    time_budget: float | None = None  # seconds a plan may take (certification stops before)
 
 
 def worker_main(conn: Connection, parent_pid: int, config: WorkerConfig) -> None:
@@ -125,7 +127,11 @@ def load_problem(request_json: str, config: WorkerConfig) -> tuple[dict[str, Any
     from schemas.request import PlanRequest
 
     request = json.loads(request_json)
-    return request, request_to_input(PlanRequest.model_validate(request), config.limits)
+    problem = request_to_input(PlanRequest.model_validate(request), config.limits)
+    if config.time_budget is not None:
+        options = dataclasses.replace(problem.options, time_budget=config.time_budget)
+        problem = dataclasses.replace(problem, options=options)
+    return request, problem
 
 
 def describe_failure(exc: Exception, job_id: str) -> str:
@@ -171,7 +177,6 @@ def write_job_archive(
         log.exception("archive of job %s failed", job_id)
         return f"archive writer failed: {type(exc).__name__}: {exc}"
     return None
-
 
 
 def _die_with_parent(parent_pid: int) -> None:

@@ -127,3 +127,12 @@ def test_certify_off_never_says_no_path():
 def test_the_paper_example_with_a_larger_robot_finds_a_gait(radius):
     out, _ = plan_checked({**example("paper"), "robot_radius": radius})
     assert out.status == "found" and out.certificate.lower_bound <= out.exchanges
+
+
+def test_a_time_budget_stops_the_refinement_with_a_valid_bound():
+    # "optimal" would refine the paper example's cover to millions of boxes; one second of
+    # budget past planning must stop it, keeping the best bound proven so far.
+    out, _ = run(example("paper"), certify="optimal", time_budget=1.0)
+    assert out.status == "found" and not out.certificate.optimal
+    assert out.stats.detail["cover_stopped"] == "time_budget"
+    assert 0 < out.certificate.lower_bound < out.exchanges
