@@ -20,7 +20,8 @@ from .tunnel import Tunnel
 
 COVER_FIRST_FRACTION = 1 / 4  # first cover: cells of at most R/4
 COVER_MAX_LEVELS = 9
-MIN_BUDGET_SECONDS = 0.05  # a level this cheap is always worth running
+MIN_BUDGET_SECONDS = 0.05
+RATE_MARGIN = 1.5  # a level this cheap is always worth running
 
 
 @dataclass
@@ -93,8 +94,10 @@ def refine_cover(
         if exchanges is not None and out.lower_bound is not None and out.lower_bound >= exchanges:
             out.stopped = "optimal"
             return out
-        # The next level's time is predicted from its estimated boxes at the last level's rate.
-        rate = out.levels[-1].seconds / max(1, out.levels[-1].estimate) if out.levels else 0.0
+        # The next level's time is predicted from its estimated boxes at the last level's rate,
+        # with a margin: finer levels cost somewhat more per box (measured up to 1.5x).
+        last = out.levels[-1] if out.levels else None
+        rate = RATE_MARGIN * last.seconds / max(1, last.estimate) if last else 0.0
         left = max(budget_seconds, MIN_BUDGET_SECONDS) - spent
         level = outer_cover(
             tunnel, mu, radius, start, start_walls, target, h, max_boxes, left, rate
