@@ -65,10 +65,16 @@ def warm(mode) -> None:
 
 
 def run_plan(inp, mapper=None) -> dict:
-    """One timed ``plan()``: status, exchanges, counts, stage seconds, wall clock, workers."""
+    """One timed ``plan()``: status, exchanges, counts, stage seconds, wall clock, workers.
+    Without a ``mapper`` the cells go where the CLI puts them (service.local_fanout: forked
+    processes for large tunnels unless ``inp.options.workers`` is 1)."""
     from pcg.pipeline import plan
+    from service.local_fanout import plan_locally
 
-    wall, out = timed(plan, inp, mapper=mapper)
+    if mapper is None:
+        wall, out = timed(plan_locally, inp)
+    else:
+        wall, out = timed(plan, inp, mapper=mapper)
     s = out.stats
     return {
         "status": out.status,

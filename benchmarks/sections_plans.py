@@ -44,12 +44,12 @@ def work_parallel(spec: dict) -> dict:
     per CPU, for tunnels this large). Records the wall time of the work-unit phase (cells +
     cubes stages) and the units' own seconds summed: when the forked sum is about twice the
     serial one, the workers were fighting for one free core."""
-    import pcg.parallel
+    import service.local_fanout
 
     mode = spec["mode"]
     warm(mode)
-    if spec.get("force"):  # below the size where the planner would fork: what forking costs
-        pcg.parallel.PARALLEL_MIN_WORK = 1e-9
+    if spec.get("force"):  # below the size where the CLI would fork: what forking costs
+        service.local_fanout.PARALLEL_MIN_WORK = 1e-9
     serial, default = [], []
     for _ in range(spec["repeats"]):
         serial.append(run_plan(cases.load_input(spec["example"], mode, workers=1)))
@@ -220,7 +220,7 @@ def section_parallel(args, data, out):
     notes = [
         "One warm process per row pair: PlanOptions(workers=1) vs workers=2 (forked, pool",
         "start-up included); winding60 one run each, the others best of the repeats.",
-        "'(forced)' rows are below pcg.parallel.PARALLEL_MIN_WORK, where the planner would not",
+        "'(forced)' rows are below service.local_fanout.PARALLEL_MIN_WORK, where the CLI would not",
         "fork by default; it was set to 1e-9 s to measure what forking would do there.",
         "work_s = cells + cubes stages (the cell work units, the part that runs in",
         "parallel; in auto mode 'cubes' also holds the grid, which does not);",

@@ -23,10 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cells import FeasibleSet
 from .fibres import FibreSearch, fibre_path, search_fibres
-from .grid import GridBoxes, axis_grids, enumerate_boxes
-from .model import Boxes, GraphRecord, PlanInput, Stats
+from .grid import AxisGrid, GridBoxes, axis_grids, enumerate_boxes
+from .model import Boxes, GaitSearch, GraphRecord, PlanInput, ProgressCallback, Stats
 from .search import BoxPath
+from .tunnel import Tunnel, wall_triple
+from .validate import Endpoints
 from .widen import widen_path
 
 COARSEST_CELL_FRACTION = 1 / 6  # first grid: cells of at most R/6
@@ -35,28 +38,40 @@ EXTRA_LEVEL_BOX_BUDGET = 1_500_000  # refine once more after success if the next
 # Phase A lets thin sets hold boxes down to this fraction of the requested tolerance.
 FALLBACK_TOLERANCE_FACTOR = 0.1
 
+# A level's search route: the chain of boxes from S and the limb moved into each (the last
+# one enters T).
+Route = tuple[list[int], list[int]]
+
 
 def plan_auto(
-    tunnel, sets, set_cubes, problem: PlanInput, info, stats: Stats, report, persist: bool = False
-):
-    """Plan on refined grids. ``persist``: keep refining where no new cells are reached (the
-    outer cover says S and T may still connect), up to the finest level and the box limit."""
+    tunnel: Tunnel,
+    sets: list[FeasibleSet],
+    set_cubes: list[tuple[np.ndarray, np.ndarray]],
+    problem: PlanInput,
+    ends: Endpoints,
+    stats: Stats,
+    report: ProgressCallback,
+    persist: bool = False,
+) -> GaitSearch:
+    """Plan on refined grids. ``set_cubes[i]`` holds set i's largest cube (p = 1) as (lower,
+    upper) (1, 3) arrays. ``persist``: keep refining where no new cells are reached (the outer
+    cover says S and T may still connect), up to the finest level and the box limit."""
     radius = float(problem.robot_radius)
     options = problem.options
     tolerance = options.min_segment_fraction * radius
     usable, sides = _set_thickness(set_cubes, tolerance * FALLBACK_TOLERANCE_FACTOR)
     stats.seconds["search"] = 0.0
     stats.seconds["widen"] = 0.0
-    history: list[dict] = []
+    history: list[dict[str, object]] = []
     # Phase A lets thin sets hold boxes below the tolerance (widening usually restores it);
     # phase B insists on the tolerance when phase A's widened gait falls short of it.
     # A retry (persist) accepts phase A's gait: it exists because the tolerance was lowered.
     phases = [tolerance * FALLBACK_TOLERANCE_FACTOR] + ([] if persist else [tolerance])
-    fallback = None
-    attempt = None
+    fallback: _Attempt | None = None
+    attempt = _Attempt()
     for floor in phases:
         attempt = _refine(
-            tunnel, sets, usable, sides, floor, problem, info, stats, history, report, persist
+            tunnel, sets, usable, sides, floor, problem, ends, stats, history, report, persist
         )
         if attempt.path is None:
             break
@@ -68,7 +83,7 @@ def plan_auto(
     if fallback is not None and (chosen.path is None or chosen.narrowest < fallback.narrowest):
         chosen = fallback
     stats.detail["grid_levels"] = history
-    if chosen.boxes is None:
+    if chosen.boxes is None or chosen.search is None:
         empty = Boxes(
             np.empty((0, 3)),
             np.empty((0, 3)),
@@ -77,7 +92,7 @@ def plan_auto(
             np.empty((0, 3), bool),
             np.empty((0, 3), int),
         )
-        return None, empty, [], None, np.empty((0, 3), int), np.empty(0, int)
+        return GaitSearch(None, empty, [], None, np.empty((0, 3), int), np.empty(0, int))
     boxes, search = chosen.boxes, chosen.search
     stats.detail["cell"] = chosen.h
     stats.detail["tolerance"] = tolerance
@@ -93,26 +108,39 @@ def plan_auto(
     cells_with_boxes = {tuple(w) for w in np.unique(boxes.wall, axis=0).tolist()}
     used = [i for i in usable if sets[i].cell.walls in cells_with_boxes]
     reached = np.flatnonzero(search.depth >= 0)
-    return chosen.path, out_boxes, used, graph, boxes.wall, reached
+    return GaitSearch(chosen.path, out_boxes, used, graph, boxes.wall, reached)
 
 
 @dataclass
 class _Attempt:
+    """One grid level's outcome: its widened gait (None if none) with its narrowest moved
+    segment, the boxes and search of the level, and its cell size."""
+
     path: BoxPath | None = None
     narrowest: float = 0.0
     boxes: GridBoxes | None = None
-    search: object = None
+    search: FibreSearch | None = None
     h: float = 0.0
     stopped_by_size: bool = False
 
 
 def _refine(
-    tunnel, sets, usable, sides, floor, problem, info, stats, history, report, persist=False
+    tunnel: Tunnel,
+    sets: list[FeasibleSet],
+    usable: list[int],
+    sides: dict[int, np.ndarray],
+    floor: float,
+    problem: PlanInput,
+    ends: Endpoints,
+    stats: Stats,
+    history: list[dict[str, object]],
+    report: ProgressCallback,
+    persist: bool = False,
 ) -> _Attempt:
     """Refine the grid until a gait is found (then once more if affordable) or refining stops
     reaching new cells; return the best widened gait of this floor."""
     radius = float(problem.robot_radius)
-    start, target = info["start"], info["target"]
+    start, target = ends.start, ends.target
     best: _Attempt | None = None
     last = _Attempt()
     previous_reach = None
@@ -122,7 +150,7 @@ def _refine(
         report("cubes", min(0.95, len(history) / (2 * MAX_LEVELS)))
         t0 = time.perf_counter()
         needs = _needs(sets, usable, sides, scale, floor, h)
-        grids = axis_grids(tunnel, h, start, info["start_walls"], needs)
+        grids = axis_grids(tunnel, h, start, ends.start_walls, needs)
         boxes = enumerate_boxes(
             tunnel, [sets[i] for i in usable], grids, radius, problem.options.max_grid_boxes
         )
@@ -133,7 +161,7 @@ def _refine(
             break
         report("search", min(0.95, len(history) / (2 * MAX_LEVELS)))
         t0 = time.perf_counter()
-        search, route = _search_level(boxes, grids, target, info, floor)
+        search, route = _search_level(boxes, grids, target, ends, floor)
         stats.seconds["search"] += time.perf_counter() - t0
         exchanges = len(route[1]) if route is not None else None
         history.append(
@@ -142,10 +170,10 @@ def _refine(
         last = _Attempt(None, 0.0, boxes, search, h)
         if route is not None:
             t0 = time.perf_counter()
-            path, narrowest = _widened(tunnel, boxes, grids, route, problem, info, floor)
+            path, narrowest = _widened(tunnel, boxes, grids, route, problem, ends, floor)
             stats.seconds["widen"] += time.perf_counter() - t0
             current = _Attempt(path, narrowest, boxes, search, h)
-            if best is not None and len(current.path.limb) >= len(best.path.limb):
+            if best is not None and best.path is not None and len(path.limb) >= len(best.path.limb):
                 break  # refining no longer shortens the gait
             best = current
             # Keep refining while it pays off and the next grid (about 8x) stays affordable.
@@ -162,7 +190,15 @@ def _refine(
     return best if best is not None else last
 
 
-def _widened(tunnel, boxes, grids, route, problem, info, floor):
+def _widened(
+    tunnel: Tunnel,
+    boxes: GridBoxes,
+    grids: list[AxisGrid],
+    route: Route,
+    problem: PlanInput,
+    ends: Endpoints,
+    floor: float,
+) -> tuple[BoxPath, float]:
     chain, limbs = route
     point = np.array([g.point_index for g in grids])
     path = BoxPath(
@@ -172,13 +208,13 @@ def _widened(tunnel, boxes, grids, route, problem, info, floor):
         np.array(chain, dtype=int),
         np.array(limbs, dtype=int),
     )
-    walls = [tuple(int(w) for w in boxes.wall[b]) for b in chain]
+    walls = [wall_triple(boxes.wall[b]) for b in chain]
     path = widen_path(
         tunnel,
         path,
         walls,
-        info["start"],
-        info["target"],
+        ends.start,
+        ends.target,
         float(problem.friction),
         float(problem.robot_radius),
         floor,
@@ -198,10 +234,13 @@ def narrowest_moved_segment(path: BoxPath) -> float:
     return float(min(widths)) if widths else float("inf")
 
 
-def _set_thickness(set_cubes, smallest):
+def _set_thickness(
+    set_cubes: list[tuple[np.ndarray, np.ndarray]], smallest: float
+) -> tuple[list[int], dict[int, np.ndarray]]:
     """Sets whose largest cube (the paper's program with p = 1) has every side >= ``smallest``,
     and those sides."""
-    usable, sides = [], {}
+    usable: list[int] = []
+    sides: dict[int, np.ndarray] = {}
     for i, (lo, hi) in enumerate(set_cubes):
         if len(lo) and (hi - lo)[0].min() >= smallest * (1 - 1e-6):
             usable.append(i)
@@ -209,7 +248,14 @@ def _set_thickness(set_cubes, smallest):
     return usable, sides
 
 
-def _needs(sets, usable, sides, scale, floor, h):
+def _needs(
+    sets: list[FeasibleSet],
+    usable: list[int],
+    sides: dict[int, np.ndarray],
+    scale: float,
+    floor: float,
+    h: float,
+) -> dict[int, list[tuple[float, float, float]]]:
     """Per wall, (lo, hi, size): cells of at most half a set's largest cube side over its span."""
     needs: dict[int, list[tuple[float, float, float]]] = {}
     for i in usable:
@@ -223,12 +269,14 @@ def _needs(sets, usable, sides, scale, floor, h):
     return needs
 
 
-def _reached_cells(boxes: GridBoxes, search) -> set[tuple[int, int, int]]:
+def _reached_cells(boxes: GridBoxes, search: FibreSearch) -> set[tuple[int, int, int]]:
     reached = search.depth >= 0
-    return {tuple(w) for w in np.unique(boxes.wall[reached], axis=0).tolist()}
+    return {wall_triple(w) for w in np.unique(boxes.wall[reached], axis=0).tolist()}
 
 
-def _search_level(boxes: GridBoxes, grids, target, info, min_width):
+def _search_level(
+    boxes: GridBoxes, grids: list[AxisGrid], target: np.ndarray, ends: Endpoints, min_width: float
+) -> tuple[FibreSearch, Route | None]:
     point = np.array([g.point_index for g in grids])
     is_start = np.all(boxes.index == point[None], axis=1)
     if not is_start.any():
@@ -236,14 +284,14 @@ def _search_level(boxes: GridBoxes, grids, target, info, min_width):
     start_box = int(np.flatnonzero(is_start)[0])
     width = boxes.upper - boxes.lower
     placeable = boxes.liftable & (boxes.index != point[None]) & (width >= min_width * (1 - 1e-9))
-    goal_ok = boxes.liftable & info["target_liftable"][None]
+    goal_ok = boxes.liftable & ends.target_liftable[None]
     tol = 1e-9 * (1 + np.abs(target))
     inside = (boxes.lower - tol <= target[None]) & (target[None] <= boxes.upper + tol)
     unmoved = boxes.index == point[None]
     for a in range(3):
         others = [x for x in range(3) if x != a]
         goal_ok[:, a] &= inside[:, others].all(axis=1)
-        if abs(info["start"][a] - target[a]) <= tol[a]:
+        if abs(ends.start[a] - target[a]) <= tol[a]:
             goal_ok[:, a] &= ~unmoved[:, a]  # "moving" a limb onto its own foothold
     search = search_fibres(boxes, start_box, goal_ok, placeable)
     if search.goal_box < 0:
@@ -251,7 +299,7 @@ def _search_level(boxes: GridBoxes, grids, target, info, min_width):
     return search, fibre_path(search)
 
 
-def _empty_search(boxes: GridBoxes):
+def _empty_search(boxes: GridBoxes) -> FibreSearch:
     m = boxes.index.shape[0]
     none = np.full(m, -1, dtype=np.int64)
     return FibreSearch(none, none.copy(), none.copy(), -1, -1, 0)
@@ -264,7 +312,7 @@ def _as_boxes(boxes: GridBoxes) -> Boxes:
     return Boxes(boxes.lower, boxes.upper, none, orientation, boxes.liftable, boxes.wall)
 
 
-def _graph_record(boxes: Boxes, search) -> GraphRecord:
+def _graph_record(boxes: Boxes, search: FibreSearch) -> GraphRecord:
     """The grid graph as searched: every box is a node (its own parent cube); the edges are the
     tree of the breadth-first search (each reached box with the box it was reached from)."""
     nodes = Boxes(

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .tunnel import Tunnel
+from .tunnel import Tunnel, wall_triple
 
 PAIR_LIMBS = ((1, 2), (0, 2), (0, 1))
 CORNER_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
@@ -83,7 +83,7 @@ def cell_constraints(
         pairs[pair, :, 3] = rows[:, 2]
     lower = tunnel.offset[list(walls)].astype(float)
     upper = lower + tunnel.length[list(walls)]
-    return CellConstraints(tuple(int(w) for w in walls), pairs, lower, upper)
+    return CellConstraints(wall_triple(walls), pairs, lower, upper)
 
 
 def enclosing_radius(points: np.ndarray) -> np.ndarray:

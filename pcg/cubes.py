@@ -67,7 +67,8 @@ def cube_program(p: int) -> CubeProgram:
             cons.append(cp.norm(pts - z, 2, axis=1) <= 1.0 - PROGRAM_MARGIN)
     objective = cp.Maximize(cp.sum(cp.hstack([cp.geo_mean(h[q]) for q in range(p)])))
     problem = cp.Problem(objective, cons)
-    if not problem.is_dcp(dpp=True):
+    # cvxpy types is_dcp through its compute_once decorator, which drops the dpp argument.
+    if not problem.is_dcp(dpp=True):  # type: ignore[call-arg]
         raise SolverFailure("cube program is not DPP; cannot be re-solved with parameters")
     return CubeProgram(problem, c, h, A, absA, b, base, tan, ub)
 

@@ -29,7 +29,17 @@ class InfeasiblePosture(InvalidRequest):
 
 
 class ProblemTooLarge(PCGError):
-    """A stage would exceed a configured size limit (e.g. the full sub-cube arrangement)."""
+    """A stage would exceed a configured size limit (e.g. the full sub-cube arrangement).
+
+    Attributes
+    ----------
+    what : str
+        What would have been built, e.g. ``"the full sub-cube graph"``.
+    size : int
+        Its estimated number of elements.
+    limit : int
+        The limit it exceeds (a PlanOptions field).
+    """
 
     def __init__(self, what: str, size: int, limit: int, hint: str) -> None:
         super().__init__(

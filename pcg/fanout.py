@@ -14,9 +14,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .cells import FeasibleSet, set_bounds
-from .constraints import cell_constraints
+from .constraints import CellConstraints, cell_constraints
 from .cubes import solve_cubes_checked
-from .tunnel import Tunnel, build_tunnel
+from .tunnel import Tunnel, WallTriple, build_tunnel, wall_triple
+
+# The six limb permutations, in itertools' order.
+_PERMUTATIONS: list[tuple[int, int, int]] = [
+    (a, b, c) for a, b, c in itertools.permutations(range(3))
+]
 
 
 @dataclass(frozen=True)
@@ -68,7 +73,7 @@ def solve_triples(
             fset = FeasibleSet(cell, orientation, -1, (0, 1, 2), lower, upper)
             lo, hi, failed = solve_cubes_checked(tunnel, fset, radius, p, max_iter)
             failures += failed
-            solutions.append(SetSolution(tuple(triple), orientation, lower, upper, lo, hi))
+            solutions.append(SetSolution(wall_triple(triple), orientation, lower, upper, lo, hi))
         t_cubes += time.perf_counter() - t1
     return ChunkResult(solutions, t_cells, t_cubes, failures)
 
@@ -83,12 +88,12 @@ def expand(tunnel: Tunnel, mu: float, solutions: list[SetSolution]):
     cubes of each, as (lower, upper) with the axes permuted."""
     sets: list[FeasibleSet] = []
     cubes: list[tuple[np.ndarray, np.ndarray]] = []
-    cells: dict[tuple[int, int, int], object] = {}
+    cells: dict[WallTriple, CellConstraints] = {}
     memo: dict = {}
     for index, sol in enumerate(solutions):
         seen = set()
-        for perm in itertools.permutations(range(3)):
-            walls = tuple(sol.triple[perm[l]] for l in range(3))
+        for perm in _PERMUTATIONS:
+            walls = wall_triple(sol.triple[perm[l]] for l in range(3))
             orientation = perm.index(sol.orientation)
             if (walls, orientation) in seen:
                 continue

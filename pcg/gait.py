@@ -13,7 +13,7 @@ import numpy as np
 
 from .model import Step
 from .search import BoxPath
-from .tunnel import Tunnel
+from .tunnel import Tunnel, wall_triple
 
 
 def realise(
@@ -65,7 +65,7 @@ def make_step(
     return Step(
         footholds=footholds,
         points=points,
-        walls=tuple(int(x) + 1 for x in walls),
+        walls=wall_triple(int(x) + 1 for x in walls),
         moved_limb=None if moved is None else moved + 1,
         segments=segments.copy(),
     )

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
+
+if TYPE_CHECKING:  # pcg.search builds on this module
+    from .search import BoxPath
 
 ProgressCallback = Callable[[str, float], None]
 """Called as ``progress(stage, fraction)``; raising from it (e.g. Cancelled) stops the run."""
@@ -23,27 +26,42 @@ Mode = int | Literal["auto"]
 class PlanOptions:
     """Tunables of the pipeline; the defaults are what the CLI and service use.
 
-    min_segment_fraction : the smallest footpad tolerance (segment width) of a moved limb in the
-        automatic mode, as a fraction of the robot radius.
-    arrangement : ``"lazy"`` searches the sub-cube graph implicitly (same exchange counts as the
-        paper's graph); ``"full"`` builds the paper's whole arrangement and networkx graph.
-    max_subcubes, max_graph_edges : the full arrangement refuses to build more sub-cubes, or a
-        graph with more edges, than this (compatible sub-cubes form cliques).
-    max_grid_boxes : the automatic mode refuses to refine past this many boxes.
-    certify : ``"bound"`` (default) attaches a lower bound to a gait within as much time again
-        as planning took, and tries for a proof when no gait is found; ``"optimal"`` refines
-        the outer cover until the bound meets the gait or a limit is hit; ``"off"`` skips it
-        (then a plan without a gait is ``"undecided"``, never ``"no_path"``).
-    max_cover_boxes : the outer cover refuses to refine past this many boxes (an estimate made
-        from its cell pairs before it is built).
-    time_budget : seconds the whole plan may take (None: no limit); certification stops
-        refining before it would run past it.
-    max_states : the literal mode's implicit search stops after this many states.
-    solver_max_iter : iteration cap of the cube programs' solver (None: the solver's default);
-        a program that does not converge counts as a solver failure.
-    workers : processes to solve cells on: 0 = one per CPU, 1 = in this process. A pool is only
-        used for tunnels with enough candidate wall triples to pay for it (pcg.parallel), and
-        never when ``plan`` is given a mapper (that then gets ``workers`` * 4 work units).
+    Attributes
+    ----------
+    min_segment_fraction : float
+        The smallest footpad tolerance (segment width) of a moved limb in the automatic mode,
+        as a fraction of the robot radius, in (0, 0.5].
+    arrangement : {"lazy", "full"}
+        ``"lazy"`` searches the sub-cube graph implicitly (same exchange counts as the paper's
+        graph); ``"full"`` builds the paper's whole arrangement and networkx graph.
+    max_subcubes, max_graph_edges : int
+        The full arrangement refuses to build more sub-cubes, or a graph with more edges, than
+        this (compatible sub-cubes form cliques).
+    max_grid_boxes : int
+        The automatic mode refuses to refine past this many boxes.
+    workers : int
+        Processes a caller's mapper solves the cells on. ``plan`` itself never starts
+        processes: without a mapper it solves every cell in its own process and ignores this;
+        with one, it splits the cells into ``4 * workers`` work units (values below 1 count as
+        1). Callers read it as a request before they choose a mapper: the command line
+        (``service.local_fanout``) takes 0 as one process per CPU, forked only for tunnels with
+        enough candidate wall triples to pay for it, and 1 as its own process alone.
+    certify : {"bound", "optimal", "off"}
+        ``"bound"`` attaches a lower bound to a gait within as much time again as planning
+        took, and tries for a proof when no gait is found; ``"optimal"`` refines the outer
+        cover until the bound meets the gait or a limit is hit; ``"off"`` skips it (then a plan
+        without a gait is ``"undecided"``, never ``"no_path"``).
+    max_cover_boxes : int
+        The outer cover refuses to refine past this many boxes (an estimate made from its cell
+        pairs before it is built).
+    time_budget : float or None
+        Seconds the whole plan may take (None: no limit); certification stops refining before
+        it would run past it.
+    max_states : int
+        The literal mode's implicit search stops after this many states.
+    solver_max_iter : int or None
+        Iteration cap of the cube programs' solver (None: the solver's default); a program
+        that does not converge counts as a solver failure.
     """
 
     min_segment_fraction: float = 0.01
@@ -61,13 +79,30 @@ class PlanOptions:
 
 @dataclass(frozen=True)
 class PlanInput:
-    """A planning problem; ``walls`` (n, 2, 2): wall i runs from walls[i, 0] to walls[i, 1]."""
+    """A planning problem.
+
+    Attributes
+    ----------
+    walls : ndarray, shape (n, 2, 2)
+        Wall i runs from ``walls[i, 0]`` to ``walls[i, 1]`` (x, y), with free space on its
+        left; s runs over the walls in this order.
+    friction : float
+        Coulomb friction coefficient mu at every contact, > 0.
+    robot_radius : float
+        R: the three footholds of a posture must fit in a disc of this radius.
+    start, target : ndarray, shape (3,)
+        s of limbs 1, 2, 3 in the start and target postures.
+    cubes_per_cell : int or "auto"
+        The paper's p cubes per convex set, or the automatic mode (the default).
+    options : PlanOptions
+        Everything else.
+    """
 
     walls: np.ndarray
     friction: float
     robot_radius: float
-    start: np.ndarray  # (3,) s-coordinates of limbs 1..3
-    target: np.ndarray  # (3,)
+    start: np.ndarray
+    target: np.ndarray
     cubes_per_cell: Mode = "auto"
     options: PlanOptions = field(default_factory=PlanOptions)
 
@@ -138,8 +173,31 @@ class GraphRecord:
     implicit: bool = False
 
 
+@dataclass(frozen=True)
+class GaitSearch:
+    """What the search of one mode (the paper's cubes, or the automatic mode's grid) found.
+
+    path : the gait as a sequence of states (None: T was not reached). boxes : the cubes or grid
+    boxes searched (N of them). used_sets : indices of the feasible sets those boxes came from.
+    graph : the graph as searched (None when nothing was searched). box_walls : (N, 3) the
+    0-based wall of each limb in each box. reached : indices of the boxes the search reached.
+    """
+
+    path: BoxPath | None
+    boxes: Boxes
+    used_sets: list[int]
+    graph: GraphRecord | None
+    box_walls: np.ndarray
+    reached: np.ndarray
+
+
 @dataclass
 class Stats:
+    """Counts and timings of one plan: cells and convex sets used, cubes (or grid boxes),
+    sub-cubes, graph nodes and edges; ``seconds`` per stage (and "total"); ``mode`` the
+    cubes_per_cell used; ``detail`` everything else a stage reports (workers, grid levels,
+    cover levels, ...)."""
+
     cells: int = 0
     convex_sets: int = 0
     cubes: int = 0
@@ -153,8 +211,17 @@ class Stats:
 
 @dataclass(frozen=True)
 class Certificate:
-    """A found gait's proven lower bound: no gait of the model has fewer than ``lower_bound``
-    exchanges; ``optimal`` when the gait meets it; ``resolution`` the cover's cell size."""
+    """A found gait's proven lower bound.
+
+    Attributes
+    ----------
+    lower_bound : int
+        No gait of the model has fewer exchanges than this.
+    optimal : bool
+        Whether the gait found meets the bound (it is a shortest gait).
+    resolution : float
+        Cell size of the outer cover that proved the bound.
+    """
 
     lower_bound: int
     optimal: bool
@@ -163,9 +230,23 @@ class Certificate:
 
 @dataclass(frozen=True)
 class Proof:
-    """Why no gait exists: the outer cover with cells of at most ``resolution`` (``boxes`` in
-    all) disconnects S from T. reached_walls : 1-based walls its region reachable from S
-    touches; lower/upper (K, 3) and walls (K, 3, 0-based) : that region's boxes."""
+    """Why no gait exists: an outer cover of every feasible posture disconnects S from T.
+
+    Attributes
+    ----------
+    kind : "disconnected"
+        The kind of proof.
+    resolution : float
+        The cover's cells are at most this long.
+    boxes : int
+        Boxes in the whole cover.
+    reached_walls : tuple of int
+        1-based walls that the cover's region reachable from S touches.
+    lower, upper : ndarray, shape (K, 3)
+        The boxes of that region, in s.
+    walls : ndarray, shape (K, 3)
+        The 0-based wall of each limb in each of those boxes.
+    """
 
     kind: Literal["disconnected"]
     resolution: float
@@ -178,10 +259,18 @@ class Proof:
 
 @dataclass(frozen=True)
 class Undecided:
-    """Neither a gait nor a proof within the budget: ``reason`` names the budget or failure
-    ("time_budget", "box_budget", "state_limit", "solver_failure", "cubes", "tolerance",
-    "certify_off"), ``lower_bound`` the best bound known (None: none), ``message`` what a
-    larger budget would do."""
+    """Neither a gait nor a proof within the budget.
+
+    Attributes
+    ----------
+    reason : str
+        The budget or failure that stopped the plan: "time_budget", "box_budget",
+        "state_limit", "solver_failure", "cubes", "tolerance" or "certify_off".
+    lower_bound : int or None
+        The best lower bound known on the exchanges of any gait (None: none).
+    message : str
+        What happened and what a larger budget would do, for a user.
+    """
 
     reason: str
     lower_bound: int | None
@@ -193,6 +282,34 @@ Status = Literal["found", "no_path", "undecided"]
 
 @dataclass
 class PlanOutput:
+    """The plan and every artefact of the run.
+
+    Attributes
+    ----------
+    status : {"found", "no_path", "undecided"}
+        A gait was found; no gait exists (with a ``proof``); or neither could be shown within
+        the budget (with the ``undecided`` reason).
+    steps : list of Step
+        The gait's postures from start to target (empty without a gait).
+    stats : Stats
+        Counts and timings.
+    diagnosis : dict or None
+        Without a gait: walls reached and never reached, the closest posture reached, whether
+        a finer approximation may help, and a message.
+    sets : list of ConvexSetRecord
+        The gait-feasible convex sets the search used.
+    cubes : Boxes or None
+        The cubes (or grid boxes) searched.
+    graph : GraphRecord or None
+        The graph as searched.
+    certificate : Certificate or None
+        With a gait (and ``certify`` not "off"): its proven lower bound.
+    proof : Proof or None
+        For status "no_path": why no gait exists.
+    undecided : Undecided or None
+        For status "undecided": why.
+    """
+
     status: Status
     steps: list[Step]
     stats: Stats
@@ -206,4 +323,5 @@ class PlanOutput:
 
     @property
     def exchanges(self) -> int | None:
+        """Limb exchanges of the gait (steps - 1), None without a gait."""
         return len(self.steps) - 1 if self.steps else None

@@ -137,7 +137,7 @@ def subcube_graph(
         (T_NODE, target, target_liftable),
     ):
         graph.add_node(node)
-        for a in np.flatnonzero(liftable):
+        for a in np.flatnonzero(liftable).tolist():
             others = [x for x in range(3) if x != a]
             inside = nodes.liftable[:, a].copy()
             for x in others:

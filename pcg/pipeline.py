@@ -4,35 +4,41 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
+from typing import Any
 
 import numpy as np
 
 from . import auto
 from .cells import FeasibleSet, candidate_triples
 from .certify import CoverOutcome, budget_for, refine_cover
-from .cubes import cube_program, cubes_as_boxes
+from .cubes import cubes_as_boxes
 from .diagnosis import diagnose
-from .fanout import chunked, expand, solve_triples
+from .fanout import ChunkResult, chunked, expand, solve_triples
 from .gait import make_step, realise
 from .model import (
     Boxes,
     Certificate,
     ConvexSetRecord,
+    GaitSearch,
     GraphRecord,
     PlanInput,
     PlanOutput,
     ProgressCallback,
     Stats,
+    Status,
     Undecided,
 )
-from .parallel import forked_mapper, local_workers
 from .partition import count_subcubes, search_graph, subcube_graph, subcubes
-from .search import BoxPath, search_boxes
-from .validate import validate
+from .search import BoxPath, SearchResult, search_boxes
+from .tunnel import Tunnel, wall_triple
+from .validate import Endpoints, validate
 
-Mapper = Callable[[Callable, list[tuple]], list]
+Mapper = Callable[[Callable[..., ChunkResult], list[tuple[Any, ...]]], Sequence[ChunkResult]]
+"""``mapper(fn, args_list)`` returns ``[fn(*args) for args in args_list]``, computed anywhere
+(a process pool, a cluster); ``fn`` is pcg.fanout.solve_triples, whose arguments and result
+are plain picklable values."""
 
 # Literal mode: the paper's sub-cube compatibility is a shared projection of positive area.
 LITERAL_MIN_WIDTH_FRACTION = 1e-9
@@ -42,7 +48,7 @@ AUTO_FINEST_FRACTION = 1e-4
 
 
 @contextmanager
-def _timed(stats: Stats, stage: str):
+def _timed(stats: Stats, stage: str) -> Iterator[None]:
     t0 = time.perf_counter()
     try:
         yield
@@ -56,21 +62,22 @@ def plan(
     """Plan a 3-2-3 gait from ``problem.start`` to ``problem.target``.
 
     Raises InvalidRequest / InfeasiblePosture for bad input and ProblemTooLarge when the full
-    arrangement is requested past its limit. A search that finds no gait returns
-    status "no_path" with a diagnosis. ``mapper(fn, args_list) -> results`` runs the cell work
-    units (pcg.fanout.solve_triples) elsewhere, e.g. on a process pool or a cluster; by default
-    they run on ``options.workers`` forked processes (0 = one per CPU) when the tunnel is large
-    enough (pcg.parallel), otherwise here.
+    arrangement is requested past its limit. A search that finds no gait returns status
+    "no_path" with a proof, or "undecided" with its reason, and a diagnosis either way.
+    ``progress(stage, fraction)`` is called as the stages run. Everything runs in this process
+    unless a ``mapper`` (see Mapper) is given: the cell work units are then split into
+    4 * ``options.workers`` chunks (at least 4) and handed to it, e.g. to run on a process pool
+    or a cluster. Plans do not depend on where or in how many units the cells were solved.
     """
     report = progress or (lambda stage, fraction: None)
     stats = Stats(mode=str(problem.cubes_per_cell))
     t_start = time.perf_counter()
-    tunnel, info = validate(problem)
+    tunnel, ends = validate(problem)
     mu, radius = float(problem.friction), float(problem.robot_radius)
-    start, target = info["start"], info["target"]
+    start, target = ends.start, ends.target
     if np.all(np.abs(start - target) <= 1e-9 * (1 + np.abs(target))):
         # Already there: the gait is the start posture alone.
-        steps = [make_step(tunnel, np.stack([start, start], 1), tuple(info["start_walls"]), None)]
+        steps = [make_step(tunnel, np.stack([start, start], 1), ends.start_wall_triple, None)]
         stats.seconds["total"] = time.perf_counter() - t_start
         certificate = Certificate(0, True, 0.0) if problem.options.certify != "off" else None
         return PlanOutput("found", steps, stats, certificate=certificate)
@@ -79,18 +86,16 @@ def plan(
     p = 1 if problem.cubes_per_cell == "auto" else int(problem.cubes_per_cell)
     t0 = time.perf_counter()
     triples = candidate_triples(tunnel, radius)
-    workers = max(1, problem.options.workers)
-    if mapper is None:
-        workers = local_workers(problem.options.workers, len(triples), p)
-        if workers > 1:
-            cube_program(p)  # compiled here once; the forked workers inherit it
-            mapper = forked_mapper(workers)
-    stats.detail["workers"] = workers if mapper else 1
-    chunks = chunked(triples, workers * 4 if mapper else 1)
+    workers = max(1, problem.options.workers) if mapper is not None else 1
+    stats.detail["workers"] = workers
+    chunks = chunked(triples, workers * 4 if mapper is not None else 1)
     walls = np.asarray(problem.walls, float)
     max_iter = problem.options.solver_max_iter
     args = [(walls, mu, radius, chunk, p, max_iter) for chunk in chunks]
-    results = mapper(solve_triples, args) if mapper else [solve_triples(*a) for a in args]
+    if mapper is not None:
+        results = list(mapper(solve_triples, args))
+    else:
+        results = [solve_triples(*a) for a in args]
     # In triple order, so that plans do not depend on how the units were split.
     solutions = sorted(
         (sol for r in results for sol in r.solutions), key=lambda s: (s.triple, s.orientation)
@@ -108,26 +113,26 @@ def plan(
     stats.detail["solver_failures"] = sum(r.solver_failures for r in results)
     report("cells", 1.0)
     if problem.cubes_per_cell == "auto":
-        result = auto.plan_auto(tunnel, sets, set_cubes, problem, info, stats, report)
+        found = auto.plan_auto(tunnel, sets, set_cubes, problem, ends, stats, report)
     else:
-        result = _plan_literal(tunnel, sets, set_cubes, problem, info, stats, report)
-    path, boxes, used_sets, graph, box_walls, reached = result
+        found = _plan_literal(tunnel, sets, set_cubes, problem, ends, stats, report)
     cover = None
     if problem.options.certify != "off":
-        cover, result = _certify(
-            tunnel, sets, set_cubes, problem, info, stats, report, result, t_start
+        cover, found = _certify(
+            tunnel, sets, set_cubes, problem, ends, stats, report, found, t_start
         )
-        path, boxes, used_sets, graph, box_walls, reached = result
+    path, boxes, used_sets, graph = found.path, found.boxes, found.used_sets, found.graph
     certificate, proof, undecided = None, None, None
+    status: Status
     if path is not None:
-        state_walls = [tuple(int(w) for w in box_walls[int(b)]) for b in path.box]
+        state_walls = [wall_triple(found.box_walls[int(b)]) for b in path.box]
         steps = realise(
             path,
             start,
             target,
             state_walls,
-            tuple(info["start_walls"]),
-            tuple(info["target_walls"]),
+            ends.start_wall_triple,
+            ends.target_wall_triple,
             tunnel,
         )
         status, diagnosis = "found", None
@@ -140,7 +145,16 @@ def plan(
             undecided = _undecided(problem, stats, cover)
         status = "no_path" if proof is not None else "undecided"
         diagnosis = diagnose(
-            tunnel, boxes, box_walls, reached, start, target, problem, stats, proof, undecided
+            tunnel,
+            boxes,
+            found.box_walls,
+            found.reached,
+            start,
+            target,
+            problem,
+            stats,
+            proof,
+            undecided,
         )
     stats.cells = len({sets[i].cell.walls for i in used_sets})
     stats.convex_sets = len(used_sets)
@@ -154,11 +168,19 @@ def plan(
 
 
 def _certify(
-    tunnel, sets, set_cubes, problem: PlanInput, info, stats: Stats, report, result, t_start
-):
+    tunnel: Tunnel,
+    sets: list[FeasibleSet],
+    set_cubes: list[tuple[np.ndarray, np.ndarray]],
+    problem: PlanInput,
+    ends: Endpoints,
+    stats: Stats,
+    report: ProgressCallback,
+    found: GaitSearch,
+    t_start: float,
+) -> tuple[CoverOutcome, GaitSearch]:
     """Refine the outer cover for a bound (or a proof); in the automatic mode, while the cover
     still connects S and T but the grid found no gait, plan again with finer tolerances.
-    Returns the cover and the (possibly new) planning result."""
+    Returns the cover and the (possibly new) search result."""
     options = problem.options
     mu, radius = float(problem.friction), float(problem.robot_radius)
     planning = time.perf_counter() - t_start
@@ -168,16 +190,16 @@ def _certify(
             return None
         return options.time_budget - (time.perf_counter() - t_start)
 
-    def refine(path, previous: CoverOutcome | None) -> CoverOutcome:
+    def refine(path: BoxPath | None, previous: CoverOutcome | None) -> CoverOutcome:
         exchanges = len(path.limb) if path is not None else None
         budget = budget_for(options.certify, planning, path is not None, time_left())
         return refine_cover(
             tunnel,
             mu,
             radius,
-            info["start"],
-            info["start_walls"],
-            info["target"],
+            ends.start,
+            ends.start_walls,
+            ends.target,
             exchanges=exchanges,
             budget_seconds=budget,
             max_boxes=options.max_cover_boxes,
@@ -185,34 +207,35 @@ def _certify(
         )
 
     report("certify", 0.0)
-    cover = refine(result[0], None)
+    cover = refine(found.path, None)
     fraction = options.min_segment_fraction
     while (
-        result[0] is None
+        found.path is None
         and cover.proof is None
         and problem.cubes_per_cell == "auto"
         and fraction > AUTO_FINEST_FRACTION * (1 + 1e-9)
-        and (time_left() is None or time_left() > 0)
+        and ((left := time_left()) is None or left > 0)
     ):
         # The outer cover connects S and T: the gait may need finer footpads than asked for.
         fraction = max(AUTO_FINEST_FRACTION, fraction / 10)
         finer = dataclasses.replace(
             problem, options=dataclasses.replace(options, min_segment_fraction=fraction)
         )
-        result = auto.plan_auto(tunnel, sets, set_cubes, finer, info, stats, report, persist=True)
+        found = auto.plan_auto(tunnel, sets, set_cubes, finer, ends, stats, report, persist=True)
         stats.detail["min_segment_fraction_used"] = fraction
-        cover = refine(result[0], cover)
+        cover = refine(found.path, cover)
     stats.seconds["certify"] = cover.seconds
     stats.detail["cover_levels"] = cover.history()
     stats.detail["cover_stopped"] = cover.stopped
-    return cover, result
+    return cover, found
 
 
 def _undecided(problem: PlanInput, stats: Stats, cover: CoverOutcome | None) -> Undecided:
     """Why there is neither a gait nor a proof, and what a larger budget would do."""
     bound = cover.lower_bound if cover is not None else None
     known = f" (lower bound {bound} exchanges)" if bound is not None else ""
-    failures = int(stats.detail.get("solver_failures", 0) or 0)
+    failures = stats.detail.get("solver_failures", 0)
+    failures = failures if isinstance(failures, int) else 0
     if failures:
         return Undecided(
             "solver_failure",
@@ -276,10 +299,19 @@ def _set_record(fset: FeasibleSet) -> ConvexSetRecord:
     )
 
 
-def _plan_literal(tunnel, sets, set_cubes, problem: PlanInput, info, stats: Stats, report):
+def _plan_literal(
+    tunnel: Tunnel,
+    sets: list[FeasibleSet],
+    set_cubes: list[tuple[np.ndarray, np.ndarray]],
+    problem: PlanInput,
+    ends: Endpoints,
+    stats: Stats,
+    report: ProgressCallback,
+) -> GaitSearch:
+    """The paper's mode: search its p cubes per set, implicitly or on the full arrangement."""
     radius = float(problem.robot_radius)
     cubes, used = cubes_as_boxes(sets, set_cubes)
-    start, target = info["start"], info["target"]
+    start, target = ends.start, ends.target
     box_walls = np.array([sets[i].cell.walls for i in cubes.set_index], dtype=int).reshape(-1, 3)
     options = problem.options
     report("graph", 0.0)
@@ -292,8 +324,8 @@ def _plan_literal(tunnel, sets, set_cubes, problem: PlanInput, info, stats: Stat
                 grid,
                 start,
                 target,
-                info["start_liftable"],
-                info["target_liftable"],
+                ends.start_liftable,
+                ends.target_liftable,
                 options.max_graph_edges,
             )
             stats.subcubes = len(nodes)  # as built: without the slivers
@@ -312,11 +344,11 @@ def _plan_literal(tunnel, sets, set_cubes, problem: PlanInput, info, stats: Stat
                 cubes,
                 start,
                 target,
-                info["start_liftable"],
-                info["target_liftable"],
+                ends.start_liftable,
+                ends.target_liftable,
                 LITERAL_MIN_WIDTH_FRACTION * radius,
                 box_walls,
-                info["start_walls"],
+                ends.start_walls,
                 max_states=options.max_states,
             )
             path = found.path
@@ -326,20 +358,21 @@ def _plan_literal(tunnel, sets, set_cubes, problem: PlanInput, info, stats: Stat
             stats.graph_edges = max(0, found.states - 1)
             reached = found.reached_boxes
     stats.detail["arrangement"] = options.arrangement
-    return path, cubes, used, graph, box_walls, reached
+    return GaitSearch(path, cubes, used, graph, box_walls, reached)
 
 
-def _search_graph_record(found, cubes: Boxes) -> GraphRecord:
+def _search_graph_record(found: SearchResult, cubes: Boxes) -> GraphRecord:
     """The implicit graph as searched: states as nodes, parent -> child transitions as edges."""
     box = found.box
     safe = np.maximum(box, 0)
+    walls = cubes.walls if cubes.walls is not None and len(cubes) else None
     nodes = Boxes(
         found.lower,
         found.upper,
         box.copy(),
         np.where(box >= 0, cubes.orientation[safe] if len(cubes) else -1, -1),
         np.where(box[:, None] >= 0, cubes.liftable[safe] if len(cubes) else False, True),
-        np.where(box[:, None] >= 0, cubes.walls[safe] if len(cubes) else -1, -1),
+        np.where(box[:, None] >= 0, walls[safe] if walls is not None else -1, -1),
     )
     child = np.flatnonzero(found.parent >= 0)
     edges = np.stack([found.parent[child], child], axis=1)

@@ -250,8 +250,11 @@ def search_boxes(
     ) -> SearchResult:
         """Every state kept, and the path ending with state ``last`` if T was reached."""
         a = {k: np.concatenate(v) for k, v in st.items()}
-        fields = [a[k] for k in ("lo", "hi", "pt", "box", "parent", "limb")]
-        path = None if last is None else _backtrack(*fields, last, final_limb)
+        path = None
+        if last is not None:
+            path = _backtrack(
+                a["lo"], a["hi"], a["pt"], a["box"], a["parent"], a["limb"], last, final_limb
+            )
         return SearchResult(
             path,
             np.flatnonzero(reached),

@@ -7,11 +7,21 @@ inward normal is the tangent rotated by +90 degrees.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
 from .errors import InvalidRequest
+
+WallTriple = tuple[int, int, int]
+"""The 0-based wall of each of the three limbs."""
+
+
+def wall_triple(walls: Iterable[int | np.integer]) -> WallTriple:
+    """Three wall indices (a sequence or an array) as a tuple of Python ints."""
+    a, b, c = (int(w) for w in walls)
+    return a, b, c
 
 
 @dataclass(frozen=True)
@@ -69,8 +79,8 @@ def build_tunnel(walls: np.ndarray) -> Tunnel:
     delta = end - start
     length = np.hypot(delta[:, 0], delta[:, 1])
     scale = max(1.0, float(np.max(np.abs(arr))))
-    for i in np.flatnonzero(length <= 1e-9 * scale):
-        raise InvalidRequest(f"tunnel.walls[{i}]", "wall has zero length (start equals end)")
+    for bad in np.flatnonzero(length <= 1e-9 * scale).tolist():
+        raise InvalidRequest(f"tunnel.walls[{bad}]", "wall has zero length (start equals end)")
     tangent = delta / length[:, None]
     normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
     offset = np.concatenate([[0.0], np.cumsum(length)[:-1]])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from .constraints import (
 )
 from .errors import InfeasiblePosture, InvalidRequest
 from .model import PlanInput
-from .tunnel import Tunnel, build_tunnel
+from .tunnel import Tunnel, WallTriple, build_tunnel, wall_triple
 
 
 def _positive(value: float, field: str) -> float:
@@ -27,9 +28,37 @@ def _positive(value: float, field: str) -> float:
     return float(value)
 
 
-def validate(problem: PlanInput) -> tuple[Tunnel, dict[str, np.ndarray]]:
-    """Check every field; return the tunnel and, for 'start' and 'target', the 0-based walls and
-    the (3,) bool of liftable limbs (pairs in equilibrium)."""
+@dataclass(frozen=True)
+class Endpoints:
+    """The checked start and target postures S and T.
+
+    start, target : (3,) float, s of each limb, clipped to [0, L].
+    start_walls, target_walls : (3,) int, the 0-based wall of each limb.
+    start_liftable, target_liftable : (3,) bool, the limbs that may be lifted from the posture
+        (those of its limb pairs in equilibrium).
+    """
+
+    start: np.ndarray
+    target: np.ndarray
+    start_walls: np.ndarray
+    target_walls: np.ndarray
+    start_liftable: np.ndarray
+    target_liftable: np.ndarray
+
+    @property
+    def start_wall_triple(self) -> WallTriple:
+        return wall_triple(self.start_walls)
+
+    @property
+    def target_wall_triple(self) -> WallTriple:
+        return wall_triple(self.target_walls)
+
+
+def validate(problem: PlanInput) -> tuple[Tunnel, Endpoints]:
+    """Check every field; return the tunnel and the checked start and target postures.
+
+    Raises InvalidRequest (or InfeasiblePosture for start and target) naming the field at
+    fault."""
     tunnel = build_tunnel(problem.walls)
     _positive(problem.friction, "friction")
     radius = _positive(problem.robot_radius, "robot_radius")
@@ -39,28 +68,34 @@ def validate(problem: PlanInput) -> tuple[Tunnel, dict[str, np.ndarray]]:
     frac = problem.options.min_segment_fraction
     if not (0 < frac <= 0.5):
         raise InvalidRequest("min_segment_fraction", f"must be in (0, 0.5], got {frac}")
-    info: dict[str, np.ndarray] = {}
-    for name in ("start", "target"):
-        posture = np.asarray(getattr(problem, name), dtype=float)
-        if posture.shape != (3,):
-            raise InvalidRequest(name, "must hold exactly 3 footholds (s of limbs 1, 2, 3)")
-        if not np.all(np.isfinite(posture)):
-            raise InvalidRequest(name, "footholds must be finite numbers")
-        total = tunnel.total_length
-        for limb, s in enumerate(posture):
-            if not (-1e-9 <= s <= total + 1e-9):
-                raise InvalidRequest(
-                    f"{name}[{limb}]",
-                    f"foothold s = {s:g} is outside the walls' range [0, {total:g}]",
-                )
-        posture = np.clip(posture, 0.0, total)
-        walls = tuple(int(w) for w in tunnel.wall_of(posture))
-        info[f"{name}_walls"] = np.array(walls)
-        info[f"{name}_liftable"] = _check_posture(
-            tunnel, name, posture, walls, problem.friction, radius
-        )
-        info[name] = posture
-    return tunnel, info
+    start, start_walls, start_liftable = _endpoint(tunnel, problem, "start", radius)
+    target, target_walls, target_liftable = _endpoint(tunnel, problem, "target", radius)
+    return tunnel, Endpoints(
+        start, target, start_walls, target_walls, start_liftable, target_liftable
+    )
+
+
+def _endpoint(
+    tunnel: Tunnel, problem: PlanInput, name: str, radius: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The posture ``name`` ("start" or "target") checked: its s (3,), walls (3,) and
+    liftable limbs (3,)."""
+    posture = np.asarray(getattr(problem, name), dtype=float)
+    if posture.shape != (3,):
+        raise InvalidRequest(name, "must hold exactly 3 footholds (s of limbs 1, 2, 3)")
+    if not np.all(np.isfinite(posture)):
+        raise InvalidRequest(name, "footholds must be finite numbers")
+    total = tunnel.total_length
+    for limb, s in enumerate(posture):
+        if not (-1e-9 <= s <= total + 1e-9):
+            raise InvalidRequest(
+                f"{name}[{limb}]",
+                f"foothold s = {s:g} is outside the walls' range [0, {total:g}]",
+            )
+    posture = np.clip(posture, 0.0, total)
+    walls = wall_triple(tunnel.wall_of(posture))
+    liftable = _check_posture(tunnel, name, posture, walls, problem.friction, radius)
+    return posture, np.array(walls), liftable
 
 
 def _check_posture(

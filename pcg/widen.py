@@ -39,7 +39,8 @@ def widen_path(
     # placement[j][l]: variable index of limb l's interval at state j, or -1 when fixed.
     placement = -np.ones((k, 3), dtype=int)
     fixed = np.zeros((k, 3, 2))
-    original, bounds = [], []
+    original: list[tuple[float, float]] = []
+    bounds: list[tuple[float, float]] = []
     for l in range(3):
         current, value = -1, (start[l], start[l])
         for j in range(k):
@@ -90,14 +91,14 @@ def widen_path(
     # Reach: the corner point of limb l is start_w + (s - offset_w) t_w, affine in x.
     corner_maps, corner_cs = [], []
     for j in range(k):
-        w = list(walls[j])
-        base = (tunnel.start[w] - tunnel.offset[w][:, None] * tunnel.tangent[w]) / scale
+        on = list(walls[j])
+        base = (tunnel.start[on] - tunnel.offset[on][:, None] * tunnel.tangent[on]) / scale
         for signs in CORNER_SIGNS:
             s_map = centre_map[j] + signs[:, None] * half_map[j]  # (3, 2n)
             s_c = centre_c[j] + signs * half_c[j]
             for l in range(3):
-                corner_maps.append(np.outer(tunnel.tangent[w[l]], s_map[l]))
-                corner_cs.append(base[l] + tunnel.tangent[w[l]] * s_c[l])
+                corner_maps.append(np.outer(tunnel.tangent[on[l]], s_map[l]))
+                corner_cs.append(base[l] + tunnel.tangent[on[l]] * s_c[l])
     pts_map = np.concatenate(corner_maps)  # (k*8*3*2, 2n)
     pts_c = np.concatenate(corner_cs)
     z = cp.Variable((k * 8, 2))

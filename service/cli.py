@@ -75,20 +75,20 @@ def load_request(path: str | None, example: str | None) -> dict[str, Any]:
 def plan_document(
     document: dict[str, Any], workers: int = 0, certify: str | None = None
 ) -> Outcome:
-    """Validate and plan one request document (no files written) with PlanOptions.workers =
-    ``workers`` (0: one process per CPU for large tunnels); ``certify`` overrides the
-    request's field of that name."""
+    """Validate and plan one request document (no files written) on ``workers`` processes
+    (0: one per CPU, forked only for large tunnels: service.local_fanout); ``certify``
+    overrides the request's field of that name."""
     from pcg.errors import PCGError
-    from pcg.pipeline import plan
     from schemas.convert import output_to_result, request_to_input
     from schemas.request import PlanRequest
     from service.failures import failure_message, is_invalid_request
+    from service.local_fanout import plan_locally
 
     started = time.perf_counter()
     try:
         fields = document if certify is None else {**document, "certify": certify}
         problem = request_to_input(PlanRequest.model_validate(fields), workers=workers)
-        output = plan(problem)
+        output = plan_locally(problem)
     except (ValidationError, PCGError) as exc:
         message = failure_message(exc)
         if is_invalid_request(exc):
@@ -133,7 +133,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     processes = check_processes(args.workers, len(names))
     if processes > 1:
         # Designs side by side, each planned in one process; lines keep the files' order.
-        from pcg.parallel import process_context
+        from service.local_fanout import process_context
 
         with ProcessPoolExecutor(processes, mp_context=process_context()) as pool:
             outcomes = pool.map(check_one, names, [1] * len(names), [args.certify] * len(names))
@@ -149,7 +149,7 @@ def cmd_check(args: argparse.Namespace) -> int:
 def check_processes(workers: int, designs: int) -> int:
     """How many designs ``pcg check`` plans at once: ``workers`` (0 = one per CPU), at most one
     per design. A single design is planned alone and fans its cells out instead."""
-    from pcg.parallel import available_cpus
+    from service.local_fanout import available_cpus
 
     wanted = available_cpus() if workers <= 0 else workers
     return max(1, min(wanted, designs)) if designs > 1 else 1

@@ -13,8 +13,8 @@ from pathlib import Path
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from pcg.parallel import available_cpus
 from schemas.convert import RequestLimits
+from service.local_fanout import available_cpus
 
 LOCAL_EXECUTOR = "local"
 # A Dask scheduler address, protocol://host[:port], with the protocols of Dask's comm layer.

@@ -16,9 +16,9 @@ sys.path.insert(0, str(ROOT / "tests"))
 from plan_checker import assert_valid_plan  # noqa: E402
 from tunnels import GAP  # noqa: E402
 
-from pcg.parallel import available_cpus  # noqa: E402
 from schemas.examples import example_names, load_example  # noqa: E402
 from service.cli import check_processes, main  # noqa: E402
+from service.local_fanout import available_cpus  # noqa: E402
 
 pytestmark = pytest.mark.timeout(300)
 

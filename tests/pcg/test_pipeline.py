@@ -8,10 +8,9 @@ import itertools
 import numpy as np
 import pytest
 from support import assert_checked, output_to_result, plan_checked, request_to_input
-from tunnels import GAP, STRAIGHT, STRAIGHT_WALLS, R, example, request, with_mode
+from tunnels import GAP, STRAIGHT, STRAIGHT_WALLS, R, request, with_mode
 
 from pcg.errors import Cancelled
-from pcg.parallel import PARALLEL_MIN_WORK, estimated_work, local_workers
 from pcg.pipeline import plan
 
 MODES = ["auto", 10]  # p = 5 loses the straight example's gait (pcg-notes.md)
@@ -144,21 +143,7 @@ def test_auto_mode_keeps_the_requested_tolerance():
     plan_checked(wider, min_segment=0.05 * R)
 
 
-def test_forked_workers_give_the_same_cubes_and_plan_as_one_process():
-    winding = example("winding60")
-    serial = plan(request_to_input(with_mode(winding, 5), workers=1))
-    forked = plan(request_to_input(with_mode(winding, 5), workers=2))
-    assert serial.stats.detail["workers"] == 1 and forked.stats.detail["workers"] == 2
-    np.testing.assert_array_equal(serial.cubes.lower, forked.cubes.lower)
-    np.testing.assert_array_equal(serial.cubes.upper, forked.cubes.upper)
-    assert serial.status == forked.status and serial.exchanges == forked.exchanges
-
-
-def test_small_tunnels_are_solved_in_this_process():
+def test_without_a_mapper_everything_runs_in_this_process():
+    # pcg starts no processes: forking is the caller's choice (service.local_fanout).
     out = plan(request_to_input(with_mode(STRAIGHT, 5), workers=2))
-    assert out.stats.detail["workers"] == 1
-    below = int(PARALLEL_MIN_WORK / estimated_work(1, 10)) - 1
-    assert local_workers(0, below, 10) == 1
-    assert local_workers(3, 10 * below, 10) == 3
-    # More cubes per set make the same tunnel worth forking for.
-    assert local_workers(2, below, 64) == 2
+    assert out.stats.detail["workers"] == 1 and out.stats.detail["work_units"] == 1

@@ -1,0 +1,58 @@
+"""The command line's fork policy (service.local_fanout): large tunnels fork their cells, small
+ones stay in one process, and the plan is the same either way."""
+
+from __future__ import annotations
+
+import numpy as np
+from tunnels import STRAIGHT, example, with_mode
+
+from pcg.pipeline import plan
+from schemas.convert import request_to_input
+from schemas.request import PlanRequest
+from service.local_fanout import (
+    PARALLEL_MIN_WORK,
+    estimated_work,
+    local_fanout,
+    local_workers,
+    plan_locally,
+)
+
+
+def _input(document: dict, workers: int):
+    return request_to_input(PlanRequest.model_validate(document), workers=workers)
+
+
+def _stays_here(problem) -> bool:
+    fanned, mapper = local_fanout(problem)
+    return fanned is problem and mapper is None
+
+
+def test_forked_workers_give_the_same_cubes_and_plan_as_one_process():
+    winding = with_mode(example("winding60"), 5)
+    serial = plan(_input(winding, 1))
+    forked = plan_locally(_input(winding, 2))
+    assert serial.stats.detail["workers"] == 1 and forked.stats.detail["workers"] == 2
+    assert forked.stats.detail["work_units"] == 8
+    np.testing.assert_array_equal(serial.cubes.lower, forked.cubes.lower)
+    np.testing.assert_array_equal(serial.cubes.upper, forked.cubes.upper)
+    assert serial.status == forked.status and serial.exchanges == forked.exchanges
+
+
+def test_small_tunnels_are_solved_in_this_process():
+    problem = _input(with_mode(STRAIGHT, 5), 2)
+    assert _stays_here(problem)
+    assert plan_locally(problem).stats.detail["workers"] == 1
+    below = int(PARALLEL_MIN_WORK / estimated_work(1, 10)) - 1
+    assert local_workers(0, below, 10) == 1
+    assert local_workers(3, 10 * below, 10) == 3
+    # More cubes per set make the same tunnel worth forking for.
+    assert local_workers(2, below, 64) == 2
+
+
+def test_one_worker_and_invalid_tunnels_stay_here():
+    winding = with_mode(example("winding60"), 5)
+    problem = _input(winding, 1)
+    assert _stays_here(problem)
+    flat = {**winding, "tunnel": {"walls": [{"start": [0, 0], "end": [0, 0]}] * 2}}
+    invalid = _input(flat, 2)
+    assert _stays_here(invalid)
