@@ -14,7 +14,7 @@ import logging
 import sys
 import time
 import xml.etree.ElementTree as ET
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -165,7 +165,7 @@ def check_one(name: str, workers: int, certify: str | None = None) -> Outcome:
     return outcome
 
 
-def _report(names: list[str], outcomes) -> list[tuple[str, Outcome]]:
+def _report(names: list[str], outcomes: Iterable[Outcome]) -> list[tuple[str, Outcome]]:
     cases = []
     for name, outcome in zip(names, outcomes, strict=True):
         cases.append((name, outcome))

@@ -309,7 +309,11 @@ def _sphere(p: Point3, radius: float, rgba: Sequence[float]) -> SpherePrimitive:
 
 
 def gait_scene(
-    index: int, steps: Sequence[dict], tunnel: Tunnel, robot_radius: float, layout: VizLayout
+    index: int,
+    steps: Sequence[dict[str, Any]],
+    tunnel: Tunnel,
+    robot_radius: float,
+    layout: VizLayout,
 ) -> SceneUpdate:
     """Step ``index`` at t = index s: footholds, legs to the reach disc's centre, the reach disc
     (radius R around the smallest enclosing circle's centre), the moved limb highlighted (its

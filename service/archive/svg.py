@@ -36,7 +36,7 @@ _LOCK = threading.Lock()
 _WALL_COLOR = "#222222"
 
 
-def render_plan_svg(request: dict, result: dict) -> str:
+def render_plan_svg(request: dict[str, Any], result: dict[str, Any]) -> str:
     """SVG text of the plan ``result`` for the tunnel of ``request`` (both contract JSON).
 
     With status ``"no_path"`` the picture shows the tunnel and the start and target postures.
@@ -75,7 +75,7 @@ def render_plan_svg(request: dict, result: dict) -> str:
     return buf.getvalue()
 
 
-def _bound_text(result: dict) -> str:
+def _bound_text(result: dict[str, Any]) -> str:
     certificate = result.get("certificate")
     if not certificate:
         return ""
@@ -84,7 +84,7 @@ def _bound_text(result: dict) -> str:
     return f" (proven lower bound {certificate.get('lower_bound')})"
 
 
-def _no_gait_text(result: dict) -> str:
+def _no_gait_text(result: dict[str, Any]) -> str:
     if result.get("status") == "no_path":
         proof = result.get("proof") or {}
         return f"no path (proven at cells of {float(proof.get('resolution', 0)):.3g})"
@@ -92,7 +92,7 @@ def _no_gait_text(result: dict) -> str:
     return f"undecided ({str(undecided.get('reason', '')).replace('_', ' ')})"
 
 
-def _draw_blocked(ax, tunnel: Tunnel, reached_walls: list[int]) -> None:
+def _draw_blocked(ax: Any, tunnel: Tunnel, reached_walls: list[int]) -> None:
     """The proof's reach: walls it touches in green, the walls past the block in red."""
     for i in range(tunnel.n_walls):
         color = "#2ca02c" if i + 1 in reached_walls else "#d62728"
@@ -137,7 +137,7 @@ def _draw_tunnel(ax: Any, tunnel: Tunnel, radius: float) -> None:
         )
 
 
-def _foothold_labels(steps: Sequence[dict]) -> list[tuple[int, int, int, np.ndarray]]:
+def _foothold_labels(steps: Sequence[dict[str, Any]]) -> list[tuple[int, int, int, np.ndarray]]:
     """(number, step, 0-based limb, point) per placement: 1-3 at the start, then one a step."""
     first = np.asarray(steps[0]["points"], dtype=float)
     labels = [(limb + 1, 0, limb, first[limb]) for limb in range(3)]
@@ -150,7 +150,7 @@ def _foothold_labels(steps: Sequence[dict]) -> list[tuple[int, int, int, np.ndar
     return labels
 
 
-def _draw_gait(ax: Any, tunnel: Tunnel, steps: Sequence[dict], radius: float) -> None:
+def _draw_gait(ax: Any, tunnel: Tunnel, steps: Sequence[dict[str, Any]], radius: float) -> None:
     _draw_postures(ax, steps, radius)
     for k, step in enumerate(steps[1:], start=1):
         limb = step["moved_limb"]
@@ -197,7 +197,7 @@ def _draw_gait(ax: Any, tunnel: Tunnel, steps: Sequence[dict], radius: float) ->
     _draw_labels(ax, tunnel, steps, radius)
 
 
-def _draw_labels(ax: Any, tunnel: Tunnel, steps: Sequence[dict], radius: float) -> None:
+def _draw_labels(ax: Any, tunnel: Tunnel, steps: Sequence[dict[str, Any]], radius: float) -> None:
     placed: list[np.ndarray] = []
     step_ = 0.11 * radius
     for number, k, limb, point in _foothold_labels(steps):
@@ -223,7 +223,7 @@ def _draw_labels(ax: Any, tunnel: Tunnel, steps: Sequence[dict], radius: float) 
         )
 
 
-def _draw_postures(ax: Any, steps: Sequence[dict], radius: float) -> None:
+def _draw_postures(ax: Any, steps: Sequence[dict[str, Any]], radius: float) -> None:
     """Per step: legs from the reach disc's centre and the disc itself, transparent."""
     ang = np.linspace(0.0, 2.0 * np.pi, 49)
     for k, step in enumerate(steps):
@@ -238,7 +238,7 @@ def _draw_postures(ax: Any, steps: Sequence[dict], radius: float) -> None:
         ax.plot(xs, ys, color="#3b4cc0", lw=1.2, alpha=0.0, gid=f"posture-{k}", zorder=2.5)
 
 
-def _draw_terminals(ax: Any, tunnel: Tunnel, request: dict, radius: float) -> None:
+def _draw_terminals(ax: Any, tunnel: Tunnel, request: dict[str, Any], radius: float) -> None:
     for name, key, marker in (("S", "start", "o"), ("T", "target", "s")):
         s = np.asarray(request.get(key, []), dtype=float)
         if s.shape != (3,):

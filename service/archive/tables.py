@@ -49,9 +49,9 @@ def _finite(name: str, values: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(values, dtype=float)
 
 
-def cell_messages(output: PlanOutput, radius: float) -> list[dict]:
+def cell_messages(output: PlanOutput, radius: float) -> list[dict[str, Any]]:
     """One message per non-empty cell (the distinct walls and bounds of the convex sets)."""
-    cells: dict[tuple, dict] = {}
+    cells: dict[tuple[tuple[int, ...], tuple[float, ...], tuple[float, ...]], dict[str, Any]] = {}
     for i, rec in enumerate(output.sets):
         lower = np.asarray(rec.lower, float).tolist()
         upper = np.asarray(rec.upper, float).tolist()
@@ -117,7 +117,7 @@ def _box_columns(boxes: Boxes, parent_key: str, parent: np.ndarray) -> list[Colu
 def _width(values: np.ndarray) -> int:
     """A negative integer at least as wide in JSON as any of ``values``."""
     biggest = int(np.max(np.abs(values))) if values.size else 0
-    return -(10 ** len(str(max(biggest, 1))))
+    return -int(10 ** len(str(max(biggest, 1))))
 
 
 def cube_messages(cubes: Boxes | None, output: PlanOutput, tunnel: Tunnel) -> Iterator[bytes]:

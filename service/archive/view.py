@@ -9,6 +9,7 @@ import json
 import re
 from functools import cache
 from importlib import resources
+from typing import Any
 
 _TEMPLATE = """<!DOCTYPE html>
 <html lang="en">
@@ -71,7 +72,7 @@ def _inline_svg(svg: str) -> str:
     return svg[match.start() :] if match else ""
 
 
-def render_view_html(job_id: str, result: dict, svg: str | None = None) -> str:
+def render_view_html(job_id: str, result: dict[str, Any], svg: str | None = None) -> str:
     """HTML page of one job's plan.
 
     Parameters

@@ -128,7 +128,11 @@ class _ArchiveWriter(contextlib.AbstractContextManager["_ArchiveWriter"]):
 
 
 def write_archive(
-    path: Path, request: dict, output: PlanOutput, result: dict, metadata: dict
+    path: Path,
+    request: dict[str, Any],
+    output: PlanOutput,
+    result: dict[str, Any],
+    metadata: dict[str, str],
 ) -> None:
     """Write the plan archive of one job to ``path``, atomically.
 
@@ -155,7 +159,12 @@ def _tunnel_of(request: Mapping[str, Any]) -> Tunnel:
 
 
 def _write_all(
-    w: _ArchiveWriter, tunnel: Tunnel, request: dict, output: PlanOutput, result: dict, extra: dict
+    w: _ArchiveWriter,
+    tunnel: Tunnel,
+    request: dict[str, Any],
+    output: PlanOutput,
+    result: dict[str, Any],
+    extra: dict[str, str],
 ) -> None:
     t0 = time.perf_counter()
     w.json(TOPIC_REQUEST, dumps(request))
@@ -188,7 +197,9 @@ def _write_all(
     w.metadata(METADATA_NAME, meta)
 
 
-def _derived_metadata(request: dict, output: PlanOutput, result: dict) -> dict[str, str]:
+def _derived_metadata(
+    request: dict[str, Any], output: PlanOutput, result: dict[str, Any]
+) -> dict[str, str]:
     stats = output.stats
     seconds = {k: float(v) for k, v in stats.seconds.items()}
     meta: dict[str, Any] = {

@@ -54,7 +54,7 @@ _LIVE = {"running", "connecting"}
 class _Run:
     task: Task
     key: str
-    future: Future | None
+    future: Future[Any] | None
     worker: str | None = None  # the worker running it (from its start event)
     fetching: bool = False
 

@@ -167,7 +167,7 @@ def _released(worker: Any, key: Any) -> bool:
 def _cluster_threads(client: Client) -> int:
     """Worker threads in the cluster now (1 if the scheduler does not answer)."""
     try:
-        return max(1, sum(client.nthreads().values()))
+        return max(1, int(sum(client.nthreads().values())))
     except Exception:  # planning on this worker alone beats failing the job
         log.warning("could not count the cluster's workers; solving cells here", exc_info=True)
         return 1
