@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -13,8 +15,10 @@ import numpy as np
 import pytest
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from mcap.reader import make_reader
+from pydantic import ValidationError
+from tunnels import GAP, STRAIGHT, with_mode
 
-from pcg.model import Boxes, GraphRecord, PlanOutput
+from pcg.model import Boxes, GraphRecord, PlanOutput, Stats
 from pcg.pipeline import plan
 from schemas.convert import output_to_result, request_to_input
 from schemas.examples import load_example
@@ -25,6 +29,8 @@ from service.archive.schemas import (
     JSON_SCHEMAS,
     JSON_TOPICS,
     MAX_MESSAGE_BYTES,
+    MESSAGE_MODELS,
+    SCHEMA_NAMES,
     TOPIC_CELLS,
     TOPIC_CUBES,
     TOPIC_GAIT,
@@ -57,8 +63,19 @@ class Planned:
     path: Path
 
 
+CASES: dict[str, dict[str, Any]] = {
+    **{name: load_example(name) for name in ("straight", "paper", "bend")},
+    # The paper's p cubes per set, searched lazily and on the whole arrangement.
+    "p10_lazy": with_mode(STRAIGHT, 10),
+    "p10_full": with_mode(STRAIGHT, 10, arrangement="full"),
+    "proof": GAP,  # two corridors 200 apart: proven impassable
+    "undecided": with_mode(GAP, "auto", certify="off"),  # no gait, and no proof sought
+}
+"""Requests whose archives the tests read back, one per kind of plan."""
+
+
 def _plan(name: str, directory: Path) -> Planned:
-    request = load_example(name)
+    request = CASES[name]
     output = plan(request_to_input(PlanRequest.model_validate(request)))
     result = output_to_result(output)
     path = directory / f"{name}.mcap"
@@ -67,24 +84,30 @@ def _plan(name: str, directory: Path) -> Planned:
 
 
 @pytest.fixture(scope="module")
-def straight(tmp_path_factory: pytest.TempPathFactory) -> Planned:
-    return _plan("straight", tmp_path_factory.mktemp("archive"))
+def plans(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], Planned]:
+    """``plans(name)`` plans ``CASES[name]`` and writes its archive, once per module."""
+    directory = tmp_path_factory.mktemp("archive")
+    return functools.cache(lambda name: _plan(name, directory))
 
 
-@pytest.fixture(
-    scope="module",
-    params=[
-        "straight",
-        pytest.param("bend", marks=pytest.mark.slow),
-        "paper",
-    ],
-)
-def planned(
-    request: pytest.FixtureRequest, straight: Planned, tmp_path_factory: pytest.TempPathFactory
-) -> Planned:
-    if request.param == "straight":
-        return straight
-    return _plan(request.param, tmp_path_factory.mktemp("archive"))
+@pytest.fixture(scope="module")
+def straight(plans: Callable[[str], Planned]) -> Planned:
+    return plans("straight")
+
+
+_GAITS = ["straight", pytest.param("bend", marks=pytest.mark.slow), "paper", "p10_lazy", "p10_full"]
+
+
+@pytest.fixture(scope="module", params=_GAITS)
+def planned(request: pytest.FixtureRequest, plans: Callable[[str], Planned]) -> Planned:
+    """An archive with a gait."""
+    return plans(request.param)
+
+
+@pytest.fixture(scope="module", params=[*_GAITS, "proof", "undecided"])
+def any_planned(request: pytest.FixtureRequest, plans: Callable[[str], Planned]) -> Planned:
+    """An archive of any kind of plan: a gait, a proof of no path, or undecided."""
+    return plans(request.param)
 
 
 def _rows(messages: list[dict], key: str, column: str) -> list[Any]:
@@ -97,6 +120,21 @@ def _rows(messages: list[dict], key: str, column: str) -> list[Any]:
 def _check_parts(messages: list[dict]) -> None:
     assert [m["part"] for m in messages] == list(range(len(messages)))
     assert {m["parts"] for m in messages} == {len(messages)}
+
+
+def _expected_nodes(request: dict[str, Any], stats: Stats) -> int:
+    """The graph nodes an archive holds, from the plan's stats (S and T have no rows)."""
+    if request.get("cubes_per_cell", "auto") == "auto":
+        # The automatic mode's graph has the cover's boxes as nodes, stats.subcubes of them;
+        # its graph_nodes counts only the boxes the search reached, plus S and T.
+        return stats.subcubes
+    if request.get("arrangement", "lazy") == "full":
+        # The whole arrangement: every sub-cube is a node; graph_nodes also counts S and T.
+        assert stats.graph_nodes == stats.subcubes + 2
+        return stats.subcubes
+    # Lazy literal search: the nodes are the states it created, graph_nodes of them;
+    # stats.subcubes counts the sub-cubes of the arrangement it did not build.
+    return stats.graph_nodes
 
 
 def test_round_trip_matches_the_plan(planned: Planned) -> None:
@@ -132,9 +170,7 @@ def test_round_trip_matches_the_plan(planned: Planned) -> None:
     assert {m["implicit"] for m in graph} == {out.graph.implicit}
     nodes = _rows(graph, "nodes", "lower")
     assert len(nodes) == graph[0]["total_nodes"] == len(out.graph.nodes)
-    # The sub-cube count of the plan is the node count of the graph it searched (auto mode),
-    # or the planner's own node count (literal modes).
-    assert len(nodes) in (stats.subcubes, stats.graph_nodes, stats.graph_nodes - 2)
+    assert len(nodes) == _expected_nodes(planned.request, stats)
     assert len(_rows(graph, "edges", "a")) == graph[0]["total_edges"] == stats.graph_edges
     assert graph[0]["planner_counts"] == {
         "subcubes": stats.subcubes,
@@ -192,23 +228,74 @@ def test_log_times_and_summary(straight: Planned) -> None:
     assert sorted(times[TOPIC_GAIT]) == [k * 10**9 for k in range(n)]
 
 
-def test_json_channels_are_described_by_their_schemas(planned: Planned) -> None:
-    archive = read_archive(planned.path)
-    with open(planned.path, "rb") as f:
+def _stored_schemas(path: Path) -> dict[str, tuple[str, dict[str, Any]]]:
+    """JSON topic -> (schema name, JSON schema) as stored in the archive."""
+    with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None
-    stored = {ch.topic: summary.schemas[ch.schema_id] for ch in summary.channels.values()}
+    out = {}
+    for ch in summary.channels.values():
+        schema = summary.schemas[ch.schema_id]
+        if schema.encoding == "jsonschema":
+            out[ch.topic] = (schema.name, json.loads(schema.data))
+    return out
+
+
+def test_every_message_matches_its_model_and_the_stored_schema(any_planned: Planned) -> None:
+    archive = read_archive(any_planned.path)
+    stored = _stored_schemas(any_planned.path)
+    assert set(stored) == set(JSON_TOPICS)
+    status = any_planned.result["status"]
     for topic in JSON_TOPICS:
-        schema = stored[topic]
-        assert schema.encoding == "jsonschema"
+        name, schema = stored[topic]
+        assert name == SCHEMA_NAMES[topic] == schema["title"]
+        assert schema == JSON_SCHEMAS[topic]  # generated from the model, nothing hand-written
         assert archive["channels"][topic]["message_encoding"] == "json"
-        assert json.loads(schema.data) == JSON_SCHEMAS[topic]
-        validator = jsonschema_rs.validator_for(JSON_SCHEMAS[topic])
-        # A proof is only written with status "no_path": test_proof_archive covers it.
-        assert archive[topic] or topic == TOPIC_PROOF, topic
+        validator = jsonschema_rs.validator_for(schema)
+        model = MESSAGE_MODELS[topic]
         for message in archive[topic]:
             errors = [e.message for e in validator.iter_errors(message)]
             assert not errors, (topic, errors[:3])
+            # Every model forbids unknown fields: the message holds nothing it does not describe.
+            model.model_validate(message)
+    steps = any_planned.result["steps"]
+    assert len(archive[TOPIC_GAIT]) == len(steps) and bool(steps) == (status == "found")
+    assert len(archive[TOPIC_PROOF]) == (status == "no_path")
+    for topic in (TOPIC_REQUEST, TOPIC_CELLS, TOPIC_CUBES, TOPIC_GRAPH):
+        assert archive[topic], topic
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"friction": 0},
+        {"friction": True},
+        {"robot_radius": -60},
+        {"min_segment_fraction": 0},
+        {"min_segment_fraction": 0.6},
+        {"cubes_per_cell": 0},
+        {"cubes_per_cell": "many"},
+        {"certify": "maybe"},
+        {"arrangement": "eager"},
+        {"start": [1, 2]},
+        {"colour": "red"},
+    ],
+)
+def test_the_request_schema_refuses_what_the_model_refuses(change: dict[str, Any]) -> None:
+    document = {**STRAIGHT, **change}
+    with pytest.raises(ValidationError):
+        PlanRequest.model_validate(document)
+    assert not jsonschema_rs.validator_for(JSON_SCHEMAS[TOPIC_REQUEST]).is_valid(document)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{}, {"certify": "optimal"}, {"min_segment_fraction": 0.5}, {"arrangement": "full"}],
+)
+def test_the_request_schema_accepts_what_the_model_accepts(change: dict[str, Any]) -> None:
+    document = {**STRAIGHT, **change}
+    PlanRequest.model_validate(document)
+    assert jsonschema_rs.validator_for(JSON_SCHEMAS[TOPIC_REQUEST]).is_valid(document)
 
 
 def test_viz_channels_are_foxglove_scene_updates(straight: Planned) -> None:
@@ -335,24 +422,19 @@ def test_no_path_archive_has_no_gait(straight: Planned, tmp_path: Path) -> None:
     assert json.loads(archive["metadata"]["pcg"]["diagnosis"]) == {"reason": "test"}
 
 
-def test_proof_archive_shows_where_the_design_is_blocked(tmp_path: Path) -> None:
-    from tunnels import GAP  # two corridors 200 apart: proven impassable
-
-    output = plan(request_to_input(PlanRequest.model_validate(GAP)))
-    assert output.status == "no_path" and output.proof is not None
-    result = output_to_result(output)
-    path = tmp_path / "proof.mcap"
-    write_archive(path, GAP, output, result, {})
-    archive = read_archive(path)
+def test_proof_archive_shows_where_the_design_is_blocked(
+    plans: Callable[[str], Planned],
+) -> None:
+    proof = plans("proof")
+    assert proof.output.status == "no_path" and proof.output.proof is not None
+    archive = read_archive(proof.path)
     (message,) = archive[TOPIC_PROOF]
-    errors = list(jsonschema_rs.validator_for(JSON_SCHEMAS[TOPIC_PROOF]).iter_errors(message))
-    assert not errors, [e.message for e in errors[:3]]
     assert message["reached_walls"] == [1, 2] and message["never_reached_walls"] == [3, 4]
     assert message["reached_boxes"] == len(message["lower"]) > 0 and not message["truncated"]
     # Every box of the reachable region lies on the start corridor's walls.
     assert {w for box in message["walls"] for w in box} <= {1, 2}
     assert len(archive[TOPIC_VIZ_PROOF]) == 1
-    assert validate_archive(path)[TOPIC_VIZ_PROOF] == 1
+    assert validate_archive(proof.path)[TOPIC_VIZ_PROOF] == 1
 
 
 def test_write_is_atomic(
