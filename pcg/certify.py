@@ -1,27 +1,83 @@
 """Certified answers: refine the outer cover (pcg.outer) for a lower bound or a proof of no path.
 
-Each level halves the cover's cells, starting at R/4; every level's fewest moves is a lower bound
-on every gait (so the best bound is the largest over levels), and a level that disconnects S from
-T proves that no gait exists. Refinement stops when the bound meets the gait found (optimal),
-when a level proves no path, or when the next level would not fit the budget: its boxes are
-estimated from its cell pairs before it is built, and its time from the last level's time per
+Level 0 has cells of at most R/4 and holds every box that may hold a feasible posture. Each
+next level doubles every wall's cells and keeps only the children of the boxes of the level
+before that can lie on a gait short enough to matter. Why that is sound: a real gait
+x_0..x_k maps to a path of the finer cover (each posture to the box of its cells), whose
+parents form a path of the coarser cover, so the coarser box of x_i is at most i moves from S
+and at most k - i moves from T (both distances are searched, T's backwards). With a gait of K
+exchanges known, a gait of fewer exchanges can only pass through coarse boxes with
+d_S + d_T <= K - 1; with none known, through boxes on some S-T path (both distances finite).
+
+So at every level, the fewest moves from S to T (or K, when the pruned level has no path
+although a gait of K is known) is a lower bound on every gait, the best bound is the largest
+over the levels, and a level without an S-T path while no gait is known proves that none
+exists. Refinement stops when the bound meets the gait (optimal), at a proof, or when the next
+level would not fit the budget: its boxes are estimated before it is built (the cell pairs'
+degrees at level 0, 8 children per kept box after), its time from the last level's time per
 estimated box.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .fibres import search_fibres
+from .grid import GridBoxes
 from .model import Certificate, Proof
-from .outer import CoverResult, outer_cover
+from .outer import (
+    CoverCells,
+    _csr,
+    cell_counts,
+    count_boxes,
+    cover_cells,
+    enumerate_cover,
+    pair_relation,
+    refined_boxes,
+)
 from .tunnel import Tunnel
 
-COVER_FIRST_FRACTION = 1 / 4  # first cover: cells of at most R/4
-COVER_MAX_LEVELS = 9
-MIN_BUDGET_SECONDS = 0.05
-RATE_MARGIN = 1.5  # a level this cheap is always worth running
+COVER_FIRST_FRACTION = 1 / 4  # level 0: cells of at most R/4
+COVER_MAX_LEVELS = 10
+MIN_BUDGET_SECONDS = 0.05  # a level this cheap is always worth running
+RATE_MARGIN = 1.5  # finer levels cost somewhat more per estimated box (measured up to 1.5x)
+
+
+@dataclass
+class CoverLevel:
+    """One level of the outer cover and its searches.
+
+    resolution : the largest cell length; boxes : boxes in the level (0 when not built);
+    estimate : its boxes as estimated before building it; lower_bound : the bound it proves
+    (None when it disconnects S from T, or was not built: ``over_budget`` then names the budget
+    its estimate exceeded); reached_* : the boxes reachable from S (the proof's region) and the
+    0-based walls they touch; seconds : time spent. ``grid``, ``cells``, ``from_start`` and
+    ``to_target`` (the moves from S and to T of every box, -1 if none) seed the next level and
+    are dropped once it is built.
+    """
+
+    resolution: float
+    boxes: int
+    estimate: int
+    lower_bound: int | None
+    over_budget: str | None
+    reached_walls: tuple[int, ...]
+    reached_lower: np.ndarray
+    reached_upper: np.ndarray
+    reached_box_walls: np.ndarray
+    seconds: float
+    counts: np.ndarray | None = None
+    grid: GridBoxes | None = None
+    cells: CoverCells | None = None
+    from_start: np.ndarray | None = None
+    to_target: np.ndarray | None = None
+
+    @property
+    def disconnected(self) -> bool:
+        return self.lower_bound is None and self.over_budget is None
 
 
 @dataclass
@@ -31,9 +87,9 @@ class CoverOutcome:
 
     lower_bound: int | None = None
     resolution: float = 0.0
-    proof: CoverResult | None = None
+    proof: CoverLevel | None = None
     stopped: str = ""
-    levels: list[CoverResult] = field(default_factory=list)
+    levels: list[CoverLevel] = field(default_factory=list)
     seconds: float = 0.0
 
     def certificate(self, exchanges: int) -> Certificate | None:
@@ -62,11 +118,122 @@ class CoverOutcome:
                 "boxes": c.boxes,
                 "lower_bound": c.lower_bound,
                 "disconnected": c.disconnected,
-                "over_budget": c.over_budget,
                 "seconds": round(c.seconds, 4),
             }
             for c in self.levels
         ]
+
+
+def search_both_ways(
+    boxes: GridBoxes, cells: CoverCells, target: np.ndarray
+) -> tuple[int | None, np.ndarray, np.ndarray]:
+    """Fewest moves from S to T in the cover (None if none) and every box's moves from S and
+    to T (-1: none). Backwards, a limb may also be put back on its point cell (forwards it
+    never is): that only shortens the distances to T, so pruning by them stays sound."""
+    m = boxes.index.shape[0]
+    none = np.full(m, -1, dtype=np.int64)
+    is_start = np.all(boxes.index == cells.point_cell[None], axis=1)
+    if not is_start.any():
+        return None, none, none
+    tol = 1e-9 * (1.0 + np.abs(target))
+    inside = (boxes.lower - tol <= target[None]) & (target[None] <= boxes.upper + tol)
+    never = np.zeros(boxes.liftable.shape, bool)
+    forward = search_fibres(
+        boxes, np.flatnonzero(is_start), never, boxes.liftable & cells.regular[boxes.index]
+    )
+    at_target = np.flatnonzero(inside.all(axis=1))
+    backward = search_fibres(boxes, at_target, never, boxes.liftable)
+    # T is entered from a box whose other two cells hold T's footholds, lifting a braced limb.
+    entry = boxes.liftable.copy()
+    for a in range(3):
+        entry[:, a] &= inside[:, [x for x in range(3) if x != a]].all(axis=1)
+    entry &= (forward.depth >= 0)[:, None]
+    rows = np.flatnonzero(entry.any(axis=1))
+    bound = int(forward.depth[rows].min()) + 1 if rows.size else None
+    return bound, forward.depth, backward.depth
+
+
+def build_level(
+    tunnel: Tunnel,
+    mu: float,
+    radius: float,
+    start: np.ndarray,
+    start_walls,
+    target: np.ndarray,
+    previous: CoverLevel | None,
+    exchanges: int | None,
+    max_boxes: int,
+    max_seconds: float = float("inf"),
+    seconds_per_box: float = 0.0,
+) -> CoverLevel:
+    """The next level after ``previous`` (level 0 if None), searched; ``exchanges`` is the
+    shortest gait known (None: none). Not built when its estimate exceeds ``max_boxes`` or,
+    at ``seconds_per_box``, would take more than ``max_seconds``."""
+    t0 = time.perf_counter()
+    target = np.asarray(target, float)
+    if previous is None:
+        counts = cell_counts(tunnel, COVER_FIRST_FRACTION * radius)
+    else:
+        assert previous.counts is not None and previous.grid is not None
+        counts = previous.counts * 2
+    cells = cover_cells(tunnel, counts, start, start_walls)
+    resolution = float(np.max(tunnel.length / counts))
+    if previous is None:
+        indptr, neighbours = _csr(pair_relation(tunnel, mu, radius, cells), len(cells.lower))
+        estimate = count_boxes(indptr, neighbours, cells)
+    else:
+        keep = _on_short_paths(previous, exchanges)
+        estimate = 8 * int(keep.sum())
+    over = None
+    if estimate > max_boxes:
+        over = "box_budget"
+    elif estimate * seconds_per_box > max_seconds:
+        over = "time_budget"
+    if over is not None:
+        none3 = np.empty((0, 3))
+        return CoverLevel(
+            resolution, 0, estimate, None, over, (), none3, none3, none3.astype(int), 0.0
+        )
+    if previous is None:
+        grid = enumerate_cover(tunnel, cells, radius, indptr, neighbours)
+    else:
+        coarse_regular = int(previous.counts.sum())
+        grid = refined_boxes(tunnel, mu, radius, cells, previous.grid.index[keep], coarse_regular)
+        previous.grid = previous.cells = previous.from_start = previous.to_target = None
+    bound, from_start, to_target = search_both_ways(grid, cells, target)
+    pruned = previous is not None and exchanges is not None
+    if pruned and (bound is None or bound > exchanges):
+        bound = exchanges  # no gait shorter than the known one passes the kept boxes
+    # Only a proof needs its region's boxes; a connected level keeps just the walls.
+    reached = from_start >= 0
+    region = reached if bound is None else np.zeros_like(reached)
+    return CoverLevel(
+        resolution,
+        int(grid.index.shape[0]),
+        estimate,
+        bound,
+        None,
+        tuple(sorted({int(w) for w in np.unique(grid.wall[reached])})),
+        grid.lower[region],
+        grid.upper[region],
+        grid.wall[region],
+        time.perf_counter() - t0,
+        counts,
+        grid,
+        cells,
+        from_start,
+        to_target,
+    )
+
+
+def _on_short_paths(level: CoverLevel, exchanges: int | None) -> np.ndarray:
+    """(M,) bool: boxes of ``level`` a gait shorter than ``exchanges`` (any gait, if None) may
+    pass through."""
+    assert level.from_start is not None and level.to_target is not None
+    ok = (level.from_start >= 0) & (level.to_target >= 0)
+    if exchanges is not None:
+        ok &= level.from_start + level.to_target <= exchanges - 1
+    return ok
 
 
 def refine_cover(
@@ -89,18 +256,15 @@ def refine_cover(
     if out.proof is not None:
         return out
     spent = 0.0
-    h = out.levels[-1].resolution / 2 if out.levels else COVER_FIRST_FRACTION * radius
-    for _ in range(COVER_MAX_LEVELS - len(out.levels)):
+    while len(out.levels) < COVER_MAX_LEVELS:
         if exchanges is not None and out.lower_bound is not None and out.lower_bound >= exchanges:
             out.stopped = "optimal"
             return out
-        # The next level's time is predicted from its estimated boxes at the last level's rate,
-        # with a margin: finer levels cost somewhat more per box (measured up to 1.5x).
         last = out.levels[-1] if out.levels else None
         rate = RATE_MARGIN * last.seconds / max(1, last.estimate) if last else 0.0
         left = max(budget_seconds, MIN_BUDGET_SECONDS) - spent
-        level = outer_cover(
-            tunnel, mu, radius, start, start_walls, target, h, max_boxes, left, rate
+        level = build_level(
+            tunnel, mu, radius, start, start_walls, target, last, exchanges, max_boxes, left, rate
         )
         spent += level.seconds
         out.seconds += level.seconds
@@ -116,11 +280,8 @@ def refine_cover(
             out.lower_bound is None or level.lower_bound > out.lower_bound
         ):
             out.lower_bound, out.resolution = level.lower_bound, level.resolution
-        h /= 2
-    if exchanges is not None and out.lower_bound is not None and out.lower_bound >= exchanges:
-        out.stopped = "optimal"
-    else:
-        out.stopped = "max_levels"
+    optimal = exchanges is not None and out.lower_bound is not None
+    out.stopped = "optimal" if optimal and out.lower_bound >= exchanges else "max_levels"
     return out
 
 

@@ -38,16 +38,21 @@ def _fibre_ids(boxes: GridBoxes, axis: int, members: np.ndarray) -> np.ndarray:
 
 
 def search_fibres(
-    boxes: GridBoxes, start_box: int, goal_ok: np.ndarray, placeable: np.ndarray
+    boxes: GridBoxes,
+    start_box: int | np.ndarray,
+    goal_ok: np.ndarray,
+    placeable: np.ndarray,
 ) -> FibreSearch:
     """goal_ok (M, 3): T can be entered from box m by moving limb a; placeable (M, 3): limb a
-    may be placed into box m (liftable and a regular, wide enough cell)."""
+    may be placed into box m (liftable and a regular, wide enough cell). ``start_box`` may be
+    several boxes (a search from a set, all at depth 0)."""
     m = boxes.index.shape[0]
     depth = np.full(m, -1, dtype=np.int64)
     parent = np.full(m, -1, dtype=np.int64)
     limb = np.full(m, -1, dtype=np.int64)
     # A fibre holds the boxes sharing the other two cells; sources lift, members get placed.
     source_ids, member_order, member_start, activated = [], [], [], []
+    owner_of: list[np.ndarray] = []
     for a in range(3):
         ids = _fibre_ids(boxes, a, boxes.liftable[:, a])
         source_ids.append(ids)
@@ -57,8 +62,9 @@ def search_fibres(
         member_order.append(order)
         member_start.append(np.searchsorted(ids[order], np.arange(n_fibres + 1)))
         activated.append(np.zeros(n_fibres, bool))
-    depth[start_box] = 0
-    frontier = np.array([start_box])
+        owner_of.append(np.full(n_fibres, -1, dtype=np.int64))
+    frontier = np.unique(np.atleast_1d(np.asarray(start_box, dtype=np.int64)))
+    depth[frontier] = 0
     d = 0
     while frontier.size:
         hit = np.argwhere(goal_ok[frontier])
@@ -72,17 +78,21 @@ def search_fibres(
                 int(sum(x.sum() for x in activated)),
             )
         d += 1
-        new = []
         for a in range(3):
             ids = source_ids[a][frontier]
             ok = ids >= 0
             ids, src = ids[ok], frontier[ok]
-            fibres, first = np.unique(ids, return_index=True)
-            fresh = ~activated[a][fibres]
-            fibres, first = fibres[fresh], first[fresh]
-            if not fibres.size:
+            fresh = ~activated[a][ids]
+            ids, src = ids[fresh], src[fresh]
+            if not ids.size:
                 continue
-            activated[a][fibres] = True
+            # Each fibre's owner is its first source in frontier order (the last write of the
+            # reversed assignment wins); masks instead of sorting keep a level O(its size).
+            owner_of[a][ids[::-1]] = src[::-1]
+            activated[a][ids] = True
+            mark = np.zeros(activated[a].shape[0], bool)
+            mark[ids] = True
+            fibres = np.flatnonzero(mark)
             lo, hi = member_start[a][fibres], member_start[a][fibres + 1]
             counts = hi - lo
             if not counts.sum():
@@ -90,17 +100,15 @@ def search_fibres(
             pos = np.repeat(lo - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts) + np.arange(
                 counts.sum()
             )
+            # A box lies on one fibre per axis, so an axis never yields it twice.
             members = member_order[a][pos]
-            owner = np.repeat(src[first], counts)
+            owner = np.repeat(owner_of[a][fibres], counts)
             fresh_members = depth[members] < 0
             members, owner = members[fresh_members], owner[fresh_members]
-            members, uniq = np.unique(members, return_index=True)
-            owner = owner[uniq]
             depth[members] = d
             parent[members] = owner
             limb[members] = a
-            new.append(members)
-        frontier = np.unique(np.concatenate(new)) if new else np.array([], dtype=np.int64)
+        frontier = np.flatnonzero(depth == d)
     return FibreSearch(depth, parent, limb, -1, -1, int(sum(x.sum() for x in activated)))
 
 

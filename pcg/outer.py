@@ -24,17 +24,19 @@ Tests, all sound (they never drop a box holding a feasible posture):
   radius of the cell centres minus the largest half cell length must not exceed R.
 The start footholds are extra point cells, as in the planner's grid: a limb that has not moved
 stays exactly at its start foothold and is never placed back into a point cell.
+
+A finer level doubles every wall's cells, so each cell splits into two children, and is built
+from the boxes of the level before that can lie on a short enough gait (pcg.certify): each
+such box's 8 children are tested, instead of every triple of cells.
 """
 
 from __future__ import annotations
 
 import itertools
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from .fibres import search_fibres
 from .grid import GridBoxes
 from .tunnel import Tunnel, segment_distances
 
@@ -60,41 +62,16 @@ class CoverCells:
         return np.arange(self.lower.shape[0] - 3, self.lower.shape[0])
 
 
-@dataclass(frozen=True)
-class CoverResult:
-    """One outer cover and its search.
-
-    resolution : the largest cell length; boxes : boxes in the cover (0 when over budget);
-    estimate : the upper bound on its boxes made before building it;
-    lower_bound : fewest exchanges from S to T in the cover, None when they are disconnected
-    (a proof of no path) or when the cover was not built: ``over_budget`` then names the
-    budget ("box_budget" or "time_budget") its estimate exceeded;
-    reached_walls : 0-based walls touched by the boxes reachable from S;
-    reached_lower/reached_upper/reached_walls_per_box : (K, 3) the reachable boxes (for a proof);
-    seconds : time spent.
-    """
-
-    resolution: float
-    boxes: int
-    estimate: int
-    lower_bound: int | None
-    over_budget: str | None
-    reached_walls: tuple[int, ...]
-    reached_lower: np.ndarray
-    reached_upper: np.ndarray
-    reached_box_walls: np.ndarray
-    seconds: float
-
-    @property
-    def disconnected(self) -> bool:
-        return self.lower_bound is None and self.over_budget is None
+def cell_counts(tunnel: Tunnel, h: float) -> np.ndarray:
+    """(n_walls,) cells per wall for cells of at most ``h``."""
+    return np.maximum(1, np.ceil(tunnel.length / h - 1e-9)).astype(np.int64)
 
 
-def cover_cells(tunnel: Tunnel, h: float, start: np.ndarray, start_walls) -> CoverCells:
-    """Uniform cells of at most ``h`` on every wall, plus the three start point cells."""
+def cover_cells(tunnel: Tunnel, counts: np.ndarray, start: np.ndarray, start_walls) -> CoverCells:
+    """``counts[w]`` equal cells on every wall w, plus the three start point cells."""
     lows, highs, walls = [], [], []
     for w in range(tunnel.n_walls):
-        n = max(1, int(np.ceil(float(tunnel.length[w]) / h - 1e-9)))
+        n = int(counts[w])
         edges = tunnel.offset[w] + np.linspace(0.0, float(tunnel.length[w]), n + 1)
         lows.append(edges[:-1])
         highs.append(edges[1:])
@@ -149,11 +126,23 @@ def _pair_slack(tunnel: Tunnel, mu: float, wi: int, wj: int, ui, vi) -> np.ndarr
     return (-values.max(axis=0)).max(axis=1)
 
 
-def pair_relation(tunnel: Tunnel, mu: float, radius: float, cells: CoverCells) -> np.ndarray:
-    """(P, 2) cell pairs (on different walls) that may be braced: within 2R and with a
-    positive best slack over their rectangle."""
-    threshold = 0.1 * CHECKER_SLACK * radius / np.sqrt(1.0 + mu * mu)
-    near = segment_distances(tunnel) <= 2.0 * radius * (1 + CHECKER_SLACK)
+def _slack_threshold(mu: float, radius: float) -> float:
+    """Slack a pair must exceed: a tenth of the model's 1e-9 R in units of the normalised rows
+    (the checker's mu d.n - |d.t| > 1e-9 R is g.d < -1e-9 R / sqrt(1 + mu^2) per row)."""
+    return 0.1 * CHECKER_SLACK * radius / float(np.sqrt(1.0 + mu * mu))
+
+
+def pair_possible(
+    tunnel: Tunnel, mu: float, radius: float, cells: CoverCells, left, right
+) -> np.ndarray:
+    """(P,) bool: cells ``left[i]`` and ``right[i]`` may hold a braced limb pair: different
+    walls, within 2R of each other, and a positive best slack over their rectangle."""
+    left, right = np.asarray(left, np.int64), np.asarray(right, np.int64)
+    ok = np.zeros(left.shape[0], bool)
+    wl, wr = cells.wall[left], cells.wall[right]
+    swap = wl > wr  # the test is symmetric: put the lower wall first
+    lo_c, hi_c = np.where(swap, right, left), np.where(swap, left, right)
+    wi_all, wj_all = np.minimum(wl, wr), np.maximum(wl, wr)
     local_lo = cells.lower - tunnel.offset[cells.wall]
     local_hi = cells.upper - tunnel.offset[cells.wall]
     mid = (
@@ -161,25 +150,34 @@ def pair_relation(tunnel: Tunnel, mu: float, radius: float, cells: CoverCells) -
         + (0.5 * (local_lo + local_hi))[:, None] * tunnel.tangent[cells.wall]
     )
     half = 0.5 * (local_hi - local_lo)
+    gap = np.linalg.norm(mid[lo_c] - mid[hi_c], axis=-1) - half[lo_c] - half[hi_c]
+    candidate = (wi_all != wj_all) & (gap <= 2.0 * radius * (1 + CHECKER_SLACK))
+    keys = wi_all * tunnel.n_walls + wj_all
+    threshold = _slack_threshold(mu, radius)
+    for key in np.unique(keys[candidate]):
+        rows = np.flatnonzero(candidate & (keys == key))
+        wi, wj = divmod(int(key), tunnel.n_walls)
+        ci, cj = lo_c[rows], hi_c[rows]
+        ui = np.stack([local_lo[ci], local_hi[ci]], axis=1)
+        vi = np.stack([local_lo[cj], local_hi[cj]], axis=1)
+        ok[rows] = _pair_slack(tunnel, mu, wi, wj, ui, vi) > threshold
+    return ok
+
+
+def pair_relation(tunnel: Tunnel, mu: float, radius: float, cells: CoverCells) -> np.ndarray:
+    """(P, 2) every cell pair (on different walls) that may be braced."""
+    near = segment_distances(tunnel) <= 2.0 * radius * (1 + CHECKER_SLACK)
     by_wall = [np.flatnonzero(cells.wall == w) for w in range(tunnel.n_walls)]
-    found = []
+    left, right = [], []
     for wi in range(tunnel.n_walls):
         for wj in range(wi + 1, tunnel.n_walls):
-            if not near[wi, wj]:
-                continue
-            ci, cj = by_wall[wi], by_wall[wj]
-            gap = np.linalg.norm(mid[ci][:, None] - mid[cj][None], axis=-1)
-            close = gap - half[ci][:, None] - half[cj][None] <= 2.0 * radius * (1 + CHECKER_SLACK)
-            a, b = np.nonzero(close)
-            if not a.size:
-                continue
-            ia, jb = ci[a], cj[b]
-            ui = np.stack([local_lo[ia], local_hi[ia]], axis=1)
-            vi = np.stack([local_lo[jb], local_hi[jb]], axis=1)
-            ok = _pair_slack(tunnel, mu, wi, wj, ui, vi) > threshold
-            found.append(np.stack([ia[ok], jb[ok]], axis=1))
-    pairs = np.concatenate(found) if found else np.empty((0, 2), int)
-    return pairs
+            if near[wi, wj] and by_wall[wi].size and by_wall[wj].size:
+                left.append(np.repeat(by_wall[wi], by_wall[wj].size))
+                right.append(np.tile(by_wall[wj], by_wall[wi].size))
+    if not left:
+        return np.empty((0, 2), np.int64)
+    pairs = np.stack([np.concatenate(left), np.concatenate(right)], axis=1)
+    return pairs[pair_possible(tunnel, mu, radius, cells, pairs[:, 0], pairs[:, 1])]
 
 
 def _csr(pairs: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -266,81 +264,55 @@ def enumerate_cover(
     return GridBoxes(idx, lower, upper, liftable, cells.wall[idx])
 
 
-def search_cover(
-    boxes: GridBoxes, cells: CoverCells, target: np.ndarray
-) -> tuple[int | None, np.ndarray]:
-    """Fewest moves from the start box to T (None if unreachable) and the (M,) depths."""
-    points = cells.point_cell
-    is_start = np.all(boxes.index == points[None], axis=1)
-    if not is_start.any():
-        return None, np.full(boxes.index.shape[0], -1)
-    start_box = int(np.flatnonzero(is_start)[0])
-    tol = 1e-9 * (1.0 + np.abs(target))
-    inside = (boxes.lower - tol <= target[None]) & (target[None] <= boxes.upper + tol)
-    goal_ok = boxes.liftable.copy()
-    for a in range(3):
-        others = [x for x in range(3) if x != a]
-        goal_ok[:, a] &= inside[:, others].all(axis=1)
-    placeable = boxes.liftable & cells.regular[boxes.index]
-    search = search_fibres(boxes, start_box, goal_ok, placeable)
-    if search.goal_box < 0:
-        return None, search.depth
-    return int(search.depth[search.goal_box]) + 1, search.depth
+CHILD_BITS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], np.int64)
 
 
-def outer_cover(
+def refined_boxes(
     tunnel: Tunnel,
     mu: float,
     radius: float,
-    start: np.ndarray,
-    start_walls,
-    target: np.ndarray,
-    h: float,
-    max_boxes: int,
-    max_seconds: float = float("inf"),
-    seconds_per_box: float = 0.0,
-) -> CoverResult:
-    """Build the outer cover with cells of at most ``h`` and search it from S to T.
+    cells: CoverCells,
+    parents: np.ndarray,
+    coarse_regular: int,
+) -> GridBoxes:
+    """The boxes of the next level inside ``parents`` (K, 3), boxes of the level before (with
+    ``coarse_regular`` regular cells): each regular cell has become the two fine cells 2c and
+    2c + 1, a point cell stays a point cell; the 8 children of every parent are tested.
 
-    It is not built (``over_budget`` says why) when its estimated boxes exceed ``max_boxes``
-    or, at ``seconds_per_box``, would take more than ``max_seconds``."""
-    t0 = time.perf_counter()
-    cells = cover_cells(tunnel, h, start, start_walls)
-    pairs = pair_relation(tunnel, mu, radius, cells)
-    indptr, neighbours = _csr(pairs, cells.lower.shape[0])
-    estimate = count_boxes(indptr, neighbours, cells)
-    over = None
-    if estimate > max_boxes:
-        over = "box_budget"
-    elif estimate * seconds_per_box > max_seconds:
-        over = "time_budget"
-    if over is not None:
-        none3 = np.empty((0, 3))
-        return CoverResult(
-            h,
-            0,
-            estimate,
-            None,
-            over,
-            (),
-            none3,
-            none3,
-            none3.astype(int),
-            time.perf_counter() - t0,
-        )
-    boxes = enumerate_cover(tunnel, cells, radius, indptr, neighbours)
-    bound, depth = search_cover(boxes, cells, np.asarray(target, float))
-    reached = depth >= 0
-    walls = tuple(sorted({int(w) for w in np.unique(boxes.wall[reached])}))
-    return CoverResult(
-        h,
-        int(boxes.index.shape[0]),
-        estimate,
-        bound,
-        None,
-        walls,
-        boxes.lower[reached],
-        boxes.upper[reached],
-        boxes.wall[reached],
-        time.perf_counter() - t0,
+    Children of distinct parents are distinct, so no deduplication is needed; each pair test
+    is made once per distinct pair of parent cells and its (up to) 4 children."""
+    g = np.int64(coarse_regular)
+    parent = np.asarray(parents, np.int64)
+
+    def child(c: np.ndarray, bit: np.ndarray) -> np.ndarray:
+        return np.where(c < g, 2 * c + bit, 2 * g + (c - g))
+
+    # (K, 8) children; a point cell has one child, so its bit-1 copies are dropped.
+    bits = CHILD_BITS[None]  # (1, 8, 3)
+    point = parent >= g  # (K, 3)
+    valid = ~(point[:, None, :] & (bits == 1)).any(axis=2)
+    liftable = np.empty(valid.shape + (3,), bool)
+    n_coarse = np.int64(g + 3)
+    for x in range(3):
+        l, m = [y for y in range(3) if y != x]
+        keys, inverse = np.unique(parent[:, l] * n_coarse + parent[:, m], return_inverse=True)
+        pl, pm = keys // n_coarse, keys % n_coarse
+        quad = np.array([[0, 0], [0, 1], [1, 0], [1, 1]])
+        fl = child(pl[:, None], quad[None, :, 0])
+        fm = child(pm[:, None], quad[None, :, 1])
+        ok = pair_possible(tunnel, mu, radius, cells, fl.ravel(), fm.ravel()).reshape(-1, 4)
+        column = 2 * CHILD_BITS[:, l] + CHILD_BITS[:, m]  # (8,)
+        liftable[:, :, x] = ok[inverse.ravel()[:, None], column[None, :]]
+    keep = valid & (liftable.sum(axis=2) >= 2)
+    rows, which = np.nonzero(keep)
+    idx = child(parent[rows], CHILD_BITS[which])
+    liftable = liftable[rows, which]
+    reach = np.concatenate(
+        [
+            _reach_ok(tunnel, cells, radius, idx[c : c + _BOX_CHUNK])
+            for c in range(0, len(idx), _BOX_CHUNK)
+        ]
+        or [np.zeros(0, bool)]
     )
+    idx, liftable = idx[reach], liftable[reach]
+    return GridBoxes(idx, cells.lower[idx], cells.upper[idx], liftable, cells.wall[idx])

@@ -7,7 +7,7 @@ import numpy as np
 from support import run
 from tunnels import example
 
-from pcg.outer import _pair_slack, cover_cells
+from pcg.outer import _pair_slack, cell_counts, cover_cells
 from pcg.tunnel import build_tunnel
 
 
@@ -25,7 +25,7 @@ def test_two_feet_on_one_wall_and_a_closed_vertex_are_never_braced():
         <= 1e-12
     )
     # The start footholds become point cells after every wall's regular cells.
-    cells = cover_cells(tunnel, 25.0, np.array([10.0, 20.0, 150.0]), [0, 0, 1])
+    cells = cover_cells(tunnel, cell_counts(tunnel, 25.0), np.array([10.0, 20.0, 150.0]), [0, 0, 1])
     assert cells.regular[:-3].all() and not cells.regular[-3:].any()
     assert np.all(cells.upper[:-3] - cells.lower[:-3] <= 25.0 + 1e-9)
 
