@@ -197,12 +197,12 @@ def build_level(
     if previous is None:
         grid = enumerate_cover(tunnel, cells, radius, indptr, neighbours)
     else:
+        assert previous.counts is not None and previous.grid is not None
         coarse_regular = int(previous.counts.sum())
         grid = refined_boxes(tunnel, mu, radius, cells, previous.grid.index[keep], coarse_regular)
         previous.grid = previous.cells = previous.from_start = previous.to_target = None
     bound, from_start, to_target = search_both_ways(grid, cells, target)
-    pruned = previous is not None and exchanges is not None
-    if pruned and (bound is None or bound > exchanges):
+    if previous is not None and exchanges is not None and (bound is None or bound > exchanges):
         bound = exchanges  # no gait shorter than the known one passes the kept boxes
     # Only a proof needs its region's boxes; a connected level keeps just the walls.
     reached = from_start >= 0
@@ -280,8 +280,8 @@ def refine_cover(
             out.lower_bound is None or level.lower_bound > out.lower_bound
         ):
             out.lower_bound, out.resolution = level.lower_bound, level.resolution
-    optimal = exchanges is not None and out.lower_bound is not None
-    out.stopped = "optimal" if optimal and out.lower_bound >= exchanges else "max_levels"
+    met = exchanges is not None and out.lower_bound is not None and out.lower_bound >= exchanges
+    out.stopped = "optimal" if met else "max_levels"
     return out
 
 
