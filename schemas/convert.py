@@ -2,7 +2,7 @@
 
 ``request_to_input`` turns a validated :class:`PlanRequest` into a :class:`pcg.model.PlanInput`,
 enforcing the deployment's size limits; ``output_to_result`` turns a
-:class:`pcg.model.PlanOutput` into the JSON-ready plan result of the contract.
+:class:`pcg.model.PlanOutput` into the contract's :class:`PlanResult`.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import numpy as np
 from pcg.errors import InvalidRequest
 from pcg.model import PlanInput, PlanOptions, PlanOutput, Stats, Step
 from schemas.request import PlanRequest
+from schemas.result import PlanResult
 
 
 @dataclass(frozen=True)
@@ -87,21 +88,24 @@ def request_to_input(
     )
 
 
-def output_to_result(output: PlanOutput) -> dict[str, Any]:
-    """The plan result JSON (a dict of plain Python values) of a pipeline output.
+def output_to_result(output: PlanOutput) -> PlanResult:
+    """The plan result of a pipeline output, validated against the contract's model.
 
-    Walls and limbs in ``Step`` are already 1-based; arrays become nested lists.
+    Walls and limbs in ``Step`` are already 1-based. ``.model_dump(mode="json")`` gives the
+    JSON document (what ``pcg plan`` prints and the service stores).
     """
-    return {
-        "status": output.status,
-        "exchanges": output.exchanges,
-        "steps": [_step(step) for step in output.steps],
-        "stats": _stats(output.stats),
-        "diagnosis": jsonable(output.diagnosis) if output.diagnosis is not None else None,
-        "certificate": _certificate(output),
-        "proof": _proof(output),
-        "undecided": _undecided(output),
-    }
+    return PlanResult.model_validate(
+        {
+            "status": output.status,
+            "exchanges": output.exchanges,
+            "steps": [_step(step) for step in output.steps],
+            "stats": _stats(output.stats),
+            "diagnosis": jsonable(output.diagnosis) if output.diagnosis is not None else None,
+            "certificate": _certificate(output),
+            "proof": _proof(output),
+            "undecided": _undecided(output),
+        }
+    )
 
 
 def _certificate(output: PlanOutput) -> dict[str, Any] | None:

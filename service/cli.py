@@ -94,7 +94,7 @@ def plan_document(
         if is_invalid_request(exc):
             return Outcome(EXIT_INVALID, error=str(message))
         return Outcome(EXIT_FAILED, error=f"planner failed: {message}")
-    result = output_to_result(output)
+    result = output_to_result(output).model_dump(mode="json")
     code = EXIT_OF_STATUS[result["status"]]
     return Outcome(
         code, result, seconds=time.perf_counter() - started, request=document, output=output

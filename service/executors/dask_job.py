@@ -100,7 +100,7 @@ def run_job(job_id: str, attempt: int, request_json: str, config: WorkerConfig) 
                 problem = replace(problem, options=replace(problem.options, workers=threads))
                 mapper = _fanout(client, watch)
             output = plan(problem, progress, mapper)
-        result = output_to_result(output)
+        result = output_to_result(output).model_dump(mode="json")
         emit("progress", stage="archive", fraction=1.0)
         archive, archive_error = _archive_bytes(
             request, output, result, job_id, attempt, time.monotonic() - started

@@ -102,7 +102,7 @@ def run_task(
     try:
         request, problem = load_problem(request_json, config)
         output = plan(problem, progress)
-        result = output_to_result(output)
+        result = output_to_result(output).model_dump(mode="json")
         job_dir.mkdir(parents=True, exist_ok=True)
         write_json_atomic(job_dir / PLAN_FILE, result)
         seconds = time.monotonic() - started

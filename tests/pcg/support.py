@@ -44,8 +44,8 @@ def walls_array(request: dict) -> np.ndarray:
 
 
 def output_to_result(output: PlanOutput) -> dict:
-    """The contract plan dict of a pipeline output (``schemas.convert.output_to_result``)."""
-    return convert.output_to_result(output)
+    """The contract plan JSON of a pipeline output (``schemas.convert.output_to_result``)."""
+    return convert.output_to_result(output).model_dump(mode="json")
 
 
 def steps_to_result(steps: list[Step]) -> dict:

@@ -40,7 +40,7 @@ from reference_planner import (
     path_to_plan,
     reference_search,
 )
-from support import assert_checked
+from support import assert_checked, output_to_result
 from test_properties import PROFILE, corridor_requests
 from tunnels import (
     GAP,
@@ -56,7 +56,6 @@ from tunnels import (
 from pcg.errors import ProblemTooLarge
 from pcg.model import PlanInput, PlanOutput
 from pcg.pipeline import plan
-from schemas.convert import output_to_result
 from schemas.convert import request_to_input as convert_request
 from schemas.request import PlanRequest
 

@@ -77,7 +77,7 @@ CASES: dict[str, dict[str, Any]] = {
 def _plan(name: str, directory: Path) -> Planned:
     request = CASES[name]
     output = plan(request_to_input(PlanRequest.model_validate(request)))
-    result = output_to_result(output)
+    result = output_to_result(output).model_dump(mode="json")
     path = directory / f"{name}.mcap"
     write_archive(path, request, output, result, {"job_id": f"job-{name}", "run": {"attempt": 1}})
     return Planned(name, request, output, result, path)
@@ -409,17 +409,17 @@ def test_a_large_graph_archive_keeps_every_message_under_the_bound(
     assert validate_archive(path)[TOPIC_GRAPH] > 1
 
 
-def test_no_path_archive_has_no_gait(straight: Planned, tmp_path: Path) -> None:
-    output = dataclasses.replace(
-        straight.output, status="no_path", steps=[], diagnosis={"reason": "test"}
-    )
-    result = output_to_result(output)
-    path = tmp_path / "none.mcap"
-    write_archive(path, straight.request, output, result, {})
-    archive = read_archive(path)
+@pytest.mark.parametrize("name", ["proof", "undecided"])
+def test_an_archive_without_a_gait_has_the_diagnosis(
+    plans: Callable[[str], Planned], name: str
+) -> None:
+    planned = plans(name)
+    archive = read_archive(planned.path)
     assert archive[TOPIC_GAIT] == [] and archive.get(TOPIC_VIZ_GAIT, []) == []
-    assert archive["metadata"]["pcg"]["status"] == "no_path"
-    assert json.loads(archive["metadata"]["pcg"]["diagnosis"]) == {"reason": "test"}
+    meta = archive["metadata"]["pcg"]
+    assert meta["status"] == planned.result["status"] == {"proof": "no_path"}.get(name, name)
+    assert planned.result["diagnosis"] is not None
+    assert json.loads(meta["diagnosis"]) == planned.result["diagnosis"]
 
 
 def test_proof_archive_shows_where_the_design_is_blocked(

@@ -28,7 +28,8 @@ CHROMIUM = "/usr/bin/chromium"
 @pytest.fixture(scope="module")
 def straight() -> tuple[dict[str, Any], dict[str, Any]]:
     request = load_example("straight")
-    result = output_to_result(plan(request_to_input(PlanRequest.model_validate(request))))
+    output = plan(request_to_input(PlanRequest.model_validate(request)))
+    result = output_to_result(output).model_dump(mode="json")
     assert result["status"] == "found"
     return request, result
 
