@@ -88,7 +88,7 @@ class Executor(ABC):
 
     @abstractmethod
     def free_slots(self) -> int:
-        """How many tasks can be submitted now without waiting."""
+        """How many tasks can be submitted now and start at once (on workers ready for them)."""
 
     @abstractmethod
     def submit(self, task: Task) -> None:
@@ -206,11 +206,14 @@ class SpawnPool(Executor):
     # --- tasks ----------------------------------------------------------------------------
 
     def free_slots(self) -> int:
-        return sum(1 for s in self._slots if s.process is not None and s.task is None)
+        return sum(1 for s in self._slots if _idle(s))
 
     def submit(self, task: Task) -> None:
+        # Only a worker that said "ready" gets a task: one still starting (2-3 s of imports,
+        # e.g. the replacement of a worker stopped at a time limit) would spend the start-up
+        # out of the task's time limit, which the scheduler counts from here.
         for slot in self._slots:
-            if slot.process is not None and slot.task is None and slot.conn is not None:
+            if _idle(slot) and slot.conn is not None:
                 slot.task = task
                 try:
                     slot.conn.send(("run", task.job_id, task.attempt, task.request, task.job_dir))
@@ -349,6 +352,11 @@ class SpawnPool(Executor):
             if slot.process is None and slot.not_before <= now:
                 self._spawn(slot)
                 self._publish()
+
+
+def _idle(slot: _Slot) -> bool:
+    """The slot's worker has started (its imports done) and runs no task."""
+    return slot.process is not None and slot.ready and slot.task is None
 
 
 def _describe_exit(code: int | None) -> str:

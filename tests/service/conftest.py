@@ -27,6 +27,22 @@ for entry in (ROOT, ROOT / "tests"):
 FINISHED = {"succeeded", "failed", "canceled"}
 
 
+def wait_until(
+    condition: Callable[[], Any], timeout: float, what: str = "", interval: float = 0.05
+) -> Any:
+    """Poll ``condition()`` until it is truthy and return its value; fail after ``timeout``
+    seconds. Tests wait on what must happen, with a deadline generous enough for a loaded
+    machine, instead of sleeping a fixed time."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"still waiting after {timeout} s: {what or condition}")
+        time.sleep(interval)
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind(("127.0.0.1", 0))

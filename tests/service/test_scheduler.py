@@ -1,0 +1,204 @@
+"""The scheduler (service.jobs.scheduler.Scheduler) with a real job store and a real local
+executor (a SpawnPool of worker processes) in this process, no HTTP server."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import quick_request, slow_request, wait_until
+
+from schemas.convert import RequestLimits
+from schemas.jobs import JobStatus
+from service.executors.local import SpawnPool
+from service.executors.worker import ARCHIVE_FILE, PLAN_FILE, WorkerConfig
+from service.jobs.scheduler import TIME_LIMIT_ERROR, Scheduler
+from service.jobs.store import JobRecord, JobStore
+
+pytestmark = pytest.mark.timeout(400)
+
+START_UP = 120.0
+"""Generous bound on a worker's start-up and a quick job (seconds of imports when loaded)."""
+
+
+@dataclass
+class Rig:
+    store: JobStore
+    scheduler: Scheduler
+    jobs_dir: Path
+
+    def submit(self, request: dict[str, Any]) -> str:
+        text = json.dumps(request)
+        job, _ = self.store.create(text, str(hash(text)), None, max_queue=100)
+        self.scheduler.notify()
+        return job.id
+
+    def job(self, job_id: str) -> JobRecord:
+        job = self.store.get(job_id)
+        assert job is not None
+        return job
+
+    def wait(self, job_id: str, until: Callable[[JobRecord], bool], timeout: float) -> JobRecord:
+        return wait_until(
+            lambda: (job := self.job(job_id)) and until(job) and job,
+            timeout,
+            f"job {job_id} ({self.job(job_id)})",
+        )
+
+    def finished(self, job_id: str, timeout: float = START_UP) -> JobRecord:
+        return self.wait(job_id, lambda j: j.status.finished, timeout)
+
+    def worker_of(self, job_id: str) -> int:
+        """The pid of the worker running ``job_id`` (waits for the job to reach one)."""
+        return int(
+            wait_until(
+                lambda: next(
+                    (w.pid for w in self.scheduler.executor.workers() if w.job_id == job_id),
+                    None,
+                ),
+                START_UP,
+                f"a worker for job {job_id}",
+            )
+        )
+
+
+@pytest.fixture
+def make_rig(tmp_path: Path) -> Iterator[Callable[..., Rig]]:
+    """``make_rig(workers=1, job_timeout=300.0, worker_retries=1)``: a started scheduler on the
+    store of ``tmp_path``; stopped after the test."""
+    rigs: list[Rig] = []
+
+    def make(workers: int = 1, job_timeout: float = 300.0, worker_retries: int = 1) -> Rig:
+        store = rigs[0].store if rigs else JobStore(tmp_path / "jobs.sqlite3")
+        pool = SpawnPool(workers, WorkerConfig(RequestLimits()), cancel_grace=0.2)
+        scheduler = Scheduler(store, pool, tmp_path / "jobs", job_timeout, worker_retries)
+        rig = Rig(store, scheduler, tmp_path / "jobs")
+        rigs.append(rig)
+        return rig
+
+    yield make
+    for rig in reversed(rigs):
+        if rig.scheduler.alive():
+            rig.scheduler.stop()
+    if rigs:
+        rigs[0].store.close()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return not fh.read().split(") ")[-1].startswith("Z")
+    except OSError:
+        return False
+
+
+def test_jobs_run_to_success_and_write_their_files(make_rig: Callable[..., Rig]) -> None:
+    rig = make_rig(workers=2)
+    early = rig.submit(quick_request())  # queued before the scheduler starts
+    rig.scheduler.start()
+    assert rig.scheduler.alive()
+    later = [rig.submit(quick_request(p)) for p in (8, 12)]
+    for job_id in (early, *later):
+        job = rig.finished(job_id)
+        assert job.status == JobStatus.succeeded, job
+        assert job.attempts == 1 and job.error is None and job.archive_error is None
+        assert (job.result_status, job.stage, job.fraction) == ("found", "done", 1.0)
+        plan = json.loads((rig.jobs_dir / job_id / PLAN_FILE).read_text())
+        assert plan["status"] == "found" and plan["exchanges"] == job.exchanges
+        assert (rig.jobs_dir / job_id / ARCHIVE_FILE).stat().st_size > 0
+    assert all(w.job_id is None and w.alive for w in rig.scheduler.executor.workers())
+
+
+def test_the_time_limit_fails_a_job_and_the_next_gets_all_of_its_own(
+    make_rig: Callable[..., Rig],
+) -> None:
+    limit = 3.0
+    rig = make_rig(workers=1, job_timeout=limit)
+    rig.scheduler.start()
+    slow = rig.submit(slow_request())
+    quick = rig.submit(quick_request())
+    job = rig.finished(slow)
+    assert job.status == JobStatus.failed and job.error == TIME_LIMIT_ERROR, job
+    assert job.started_at is not None and job.finished_at is not None
+    # The clock starts when a ready worker takes the job: the limit is all planning time.
+    assert limit <= job.finished_at - job.started_at < limit + 30.0
+    assert not (rig.jobs_dir / slow / PLAN_FILE).exists()
+    # The quick job goes to the replacement worker only once it has started, so its 3 s are
+    # its own (with the start-up counted it failed at the limit on a loaded machine).
+    job = rig.finished(quick)
+    assert job.status == JobStatus.succeeded, job
+    (replacement,) = rig.scheduler.executor.workers()
+    assert job.started_at is not None
+    assert job.started_at - replacement.started_at > 0.5  # its imports: seconds, not ms
+
+
+def test_a_canceled_job_loses_its_worker(make_rig: Callable[..., Rig]) -> None:
+    rig = make_rig(workers=1)
+    rig.scheduler.start()
+    slow = rig.submit(slow_request())
+    pid = rig.worker_of(slow)
+    rig.wait(slow, lambda j: j.stage not in ("queued", "starting"), START_UP)
+    canceled, before = rig.store.cancel(slow)
+    assert before == JobStatus.running and canceled is not None
+    rig.scheduler.notify()
+    wait_until(lambda: not _alive(pid), 30.0, f"worker {pid} to stop")
+    assert rig.job(slow).status == JobStatus.canceled
+    after = rig.submit(quick_request())
+    assert rig.finished(after).status == JobStatus.succeeded
+    assert rig.job(slow).status == JobStatus.canceled  # nothing came back from its worker
+    assert not (rig.jobs_dir / slow / PLAN_FILE).exists()
+
+
+def test_a_crashed_worker_is_retried_then_the_job_fails(make_rig: Callable[..., Rig]) -> None:
+    rig = make_rig(workers=1, worker_retries=1)
+    rig.scheduler.start()
+    slow = rig.submit(slow_request())
+    first = rig.worker_of(slow)
+    os.kill(first, signal.SIGKILL)
+    job = rig.wait(slow, lambda j: j.attempts == 2 and j.status == JobStatus.running, START_UP)
+    assert f"worker process {first} died" in (job.error or "") and "retrying" in job.error
+    assert job.crashes == 1
+    second = rig.worker_of(slow)
+    assert second != first
+    os.kill(second, signal.SIGKILL)
+    job = rig.finished(slow)
+    assert job.status == JobStatus.failed and job.crashes == 2, job
+    assert f"worker process {second} died" in (job.error or "") and "SIGKILL" in job.error
+    assert "the worker died 2 times, giving up" in job.error
+    after = rig.submit(quick_request())
+    assert rig.finished(after).status == JobStatus.succeeded
+
+
+def test_stop_requeues_the_running_job_and_a_restart_runs_it(
+    make_rig: Callable[..., Rig],
+) -> None:
+    rig = make_rig(workers=1)
+    rig.scheduler.start()
+    slow = rig.submit(slow_request())
+    rig.worker_of(slow)
+    pids = [w.pid for w in rig.scheduler.executor.workers()]
+    rig.scheduler.stop()
+    assert not rig.scheduler.alive()
+    assert not any(pid is not None and _alive(pid) for pid in pids)
+    job = rig.job(slow)
+    assert job.status == JobStatus.queued and job.attempts == 1 and job.crashes == 0
+
+    again = make_rig(workers=1)
+    again.scheduler.start()
+    again.wait(slow, lambda j: j.status == JobStatus.running and j.attempts == 2, START_UP)
+
+
+def test_start_requeues_jobs_left_running_by_a_dead_server(make_rig: Callable[..., Rig]) -> None:
+    rig = make_rig(workers=1)
+    job_id = rig.submit(quick_request())
+    claimed = rig.store.claim_next()  # the dead server's attempt: no worker runs it
+    assert claimed is not None and claimed.id == job_id
+    rig.scheduler.start()
+    job = rig.finished(job_id)
+    assert job.status == JobStatus.succeeded and job.attempts == 2, job
