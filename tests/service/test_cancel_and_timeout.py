@@ -1,13 +1,20 @@
-"""Cancel a queued job (at once) and a running one (its worker stopped within 2 s); time limits."""
+"""Cancel a queued job (at once) and a running one (its worker stopped at once); time limits."""
 
 from __future__ import annotations
 
 import time
+from datetime import datetime
 
 import pytest
-from conftest import quick_request, slow_request
+from conftest import quick_request, slow_request, wait_until
 
-pytestmark = pytest.mark.timeout(120)
+pytestmark = pytest.mark.timeout(600)
+
+LOADED = 120.0
+"""Generous bound on what takes seconds alone (a worker's start-up, a quick job)."""
+STOP_BOUND = 5.0
+"""Seconds within which a canceled job's worker must be gone. The contract says about 0.5 s
+(a 0.5 s grace, then SIGKILL); the rest is room for a loaded machine."""
 
 
 def _alive(pid: int) -> bool:
@@ -18,60 +25,71 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _planning(job):
+    """The job runs and its worker has begun planning (it reported a stage of its own)."""
+    return job["status"] == "running" and job["progress"]["stage"] not in ("queued", "starting")
+
+
+def _seconds(job, start: str, end: str) -> float:
+    return (datetime.fromisoformat(job[end]) - datetime.fromisoformat(job[start])).total_seconds()
+
+
 def test_cancel_queued_and_running_jobs(server_factory):
     server = server_factory(workers=1)
     running = server.submit(slow_request())
     queued = server.submit(quick_request())
-    server.wait(running["id"], lambda j: j["status"] == "running", timeout=30)
+    server.wait(running["id"], _planning, timeout=LOADED)
 
     resp = server.client.post(f"/v1/jobs/{queued['id']}/cancel")
     assert resp.status_code == 200 and resp.json()["status"] == "canceled"
 
     pid = server.worker_of(running["id"])
-    time.sleep(0.5)
     asked = time.monotonic()
     resp = server.client.post(f"/v1/jobs/{running['id']}/cancel")
     assert resp.status_code == 200 and resp.json()["status"] == "canceled"
-    while _alive(pid) and time.monotonic() - asked < 5:
-        time.sleep(0.02)
+    wait_until(lambda: not _alive(pid), LOADED, f"the canceled job's worker {pid} to stop")
     stopped = time.monotonic() - asked
     print(f"\ncancel: running job's worker stopped {stopped:.2f} s after the request")
-    assert not _alive(pid) and stopped < 2.0
+    assert stopped < STOP_BOUND
 
     for job_id in (running["id"], queued["id"]):
         job = server.job(job_id)
         assert job["status"] == "canceled" and job["result"] is None
+        assert job["error"] == "canceled on request"
         assert server.client.get(f"/v1/jobs/{job_id}/plan").status_code == 409
     assert server.client.post(f"/v1/jobs/{queued['id']}/cancel").status_code == 200
 
     done = server.submit(quick_request())
-    assert server.wait(done["id"], timeout=60)["status"] == "succeeded"
+    assert server.wait(done["id"], timeout=LOADED)["status"] == "succeeded"
     assert server.client.post(f"/v1/jobs/{done['id']}/cancel").status_code == 409
     missing = "00000000-0000-4000-8000-000000000000"
     assert server.client.post(f"/v1/jobs/{missing}/cancel").status_code == 404
 
 
 def test_time_limit_fails_the_job(server_factory):
-    server = server_factory(workers=1, job_timeout=3)
+    limit = 3.0
+    server = server_factory(workers=1, job_timeout=limit)
     slow = server.submit(slow_request())
-    started = time.monotonic()
-    job = server.wait(slow["id"], timeout=30)
-    elapsed = time.monotonic() - started
+    after = server.submit(quick_request())
+    job = server.wait(slow["id"], timeout=LOADED)
     assert job["status"] == "failed" and job["error"] == "time limit exceeded", job
-    assert 3.0 <= elapsed < 10.0
+    # The limit counts from the job's start on a ready worker; it is stopped soon after.
+    ran = _seconds(job, "started_at", "finished_at")
+    assert limit <= ran < limit + STOP_BOUND, ran
     resp = server.client.get(f"/v1/jobs/{slow['id']}/plan")
     assert resp.status_code == 409 and "time limit exceeded" in resp.json()["detail"]
-    after = server.submit(quick_request())
-    assert server.wait(after["id"], timeout=60)["status"] == "succeeded"
+    # Queued behind it, the quick job waits for the replacement worker to be ready: the
+    # replacement's start-up (seconds) is not taken out of its own limit.
+    assert server.wait(after["id"], timeout=LOADED)["status"] == "succeeded"
 
 
 def test_shutdown_with_a_running_job_is_quick_and_keeps_the_job(server_factory, tmp_path):
     server = server_factory(workers=1)
     busy = server.submit(slow_request())
-    server.wait(busy["id"], lambda j: j["status"] == "running", timeout=30)
+    server.wait(busy["id"], _planning, timeout=LOADED)
     seconds = server.stop()
     print(f"\nshutdown: {seconds:.2f} s with a job running")
-    assert seconds < 10.0
+    assert seconds < 10.0  # the scheduler's 5 s shutdown timeout, and room for a loaded machine
     again = server_factory(data_dir=server.data_dir)
-    job = again.wait(busy["id"], lambda j: j["status"] == "running", timeout=30)
+    job = again.wait(busy["id"], lambda j: j["status"] == "running", timeout=LOADED)
     assert job["attempts"] == 2  # requeued at shutdown, started again

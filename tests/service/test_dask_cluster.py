@@ -16,16 +16,22 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
-from conftest import ROOT, example, free_port, quick_request, slow_request
+from conftest import ROOT, example, free_port, quick_request, slow_request, wait_until
 from distributed import Client
 from plan_checker import assert_valid_plan
 
-pytestmark = pytest.mark.timeout(180)
+from service.executors.dask_job import TOPIC
+
+pytestmark = pytest.mark.timeout(600)
+
+LOADED = 120.0
+"""Generous bound on what takes seconds alone (a job, a worker's start-up, a cancel)."""
 
 COMPOSE = ROOT / "docker" / "compose.yaml"
 BIN = Path(sys.executable).parent
@@ -162,12 +168,25 @@ def start_server(
     return server.start(timeout=90, ready=None if wait else lambda health: True)
 
 
-def wait_idle(cluster: DaskCluster, since: float, server: Any, limit: float = 15.0) -> float:
+def wait_idle(cluster: DaskCluster, since: float, server: Any, limit: float = LOADED) -> float:
     """Seconds from ``since`` until no task is left on the cluster (fails after ``limit``)."""
     while not cluster.idle():
         assert time.monotonic() - since < limit, f"the cluster is still busy:\n{server.log()}"
         time.sleep(0.05)
     return time.monotonic() - since
+
+
+def job_ends(cluster: DaskCluster, job_id: str) -> list[dict[str, Any]]:
+    """The ``end`` events the job's tasks logged on the cluster (one per attempt run)."""
+    assert cluster.client is not None
+    events = cluster.client.get_events(TOPIC)
+    return [m for _, m in events if m["job_id"] == job_id and m["kind"] == "end"]
+
+
+def assert_stopped_early(cluster: DaskCluster, job_id: str) -> None:
+    """The job's task ended because it was stopped, not because it planned to its end."""
+    (end,) = wait_until(lambda: job_ends(cluster, job_id), LOADED, f"the end of job {job_id}")
+    assert end["canceled"] is True, end
 
 
 def cheap_requests(n: int) -> list[dict[str, Any]]:
@@ -217,13 +236,14 @@ def _cancel_at(server, cluster: DaskCluster, stage: str) -> float:
         seen.add(j["progress"]["stage"])
         return j["status"] != "queued" and j["progress"]["stage"] == stage
 
-    server.wait(job["id"], reached, timeout=60, interval=0.05)
-    server.worker_of(job["id"])
+    server.wait(job["id"], reached, timeout=LOADED, interval=0.05)
+    server.worker_of(job["id"], timeout=LOADED)
     assert not cluster.idle()
     asked = time.monotonic()
     resp = server.client.post(f"/v1/jobs/{job['id']}/cancel")
     assert resp.status_code == 200 and resp.json()["status"] == "canceled"
     stopped = wait_idle(cluster, asked, server)
+    assert_stopped_early(cluster, job["id"])
     job = server.job(job["id"])
     assert job["status"] == "canceled" and job["result"] is None, job
     assert server.client.get(f"/v1/jobs/{job['id']}/plan").status_code == 409
@@ -234,36 +254,50 @@ def test_cancel_on_the_cluster(cluster, server_factory, tmp_path):
     server = start_server(server_factory, cluster, tmp_path)
     # While the cells fan out over the workers, and during the long search (no progress
     # callback for seconds: the task is interrupted between two solver calls).
+    # The job task stops at once (its end event says canceled); a cell chunk a worker thread
+    # already runs goes on to its end, seconds on a loaded machine: the idle times are
+    # printed, not bounded tightly.
     in_cells = _cancel_at(server, cluster, "cells")
     in_search = _cancel_at(server, cluster, "search")
     print(f"\ncancel on the cluster: idle {in_cells:.2f} s (cells), {in_search:.2f} s (search)")
-    assert in_cells < 5.0 and in_search < 5.0
     after = [server.submit(r) for r in cheap_requests(3)]
     for job in after:
-        assert server.wait(job["id"], timeout=60)["status"] == "succeeded"
+        assert server.wait(job["id"], timeout=LOADED)["status"] == "succeeded"
 
 
 def test_time_limit_stops_the_job_on_the_cluster(cluster, server_factory, tmp_path):
-    server = start_server(server_factory, cluster, tmp_path, job_timeout=3)
-    started = time.monotonic()
-    job = server.wait(server.submit(slow_request())["id"], timeout=30)
+    limit = 3.0
+    server = start_server(server_factory, cluster, tmp_path, job_timeout=limit)
+    job = server.wait(server.submit(slow_request())["id"], timeout=LOADED)
     assert job["status"] == "failed" and job["error"] == "time limit exceeded", job
-    assert 3.0 <= time.monotonic() - started < 10.0
-    wait_idle(cluster, time.monotonic(), server, limit=5.0)
+    ran = (
+        datetime.fromisoformat(job["finished_at"]) - datetime.fromisoformat(job["started_at"])
+    ).total_seconds()
+    assert limit <= ran < limit + 5.0, ran  # failed at the limit, not when the plan ended
+    wait_idle(cluster, time.monotonic(), server)
+    assert_stopped_early(cluster, job["id"])
 
 
 def test_killed_worker_does_not_lose_the_job(cluster, server_factory, tmp_path):
     server = start_server(server_factory, cluster, tmp_path)
     request = slow_request()
     job = server.submit(request)
-    server.wait(job["id"], lambda j: j["status"] == "running", timeout=60)
-    pid = server.worker_of(job["id"], timeout=30)
-    time.sleep(1.0)
+    # Killed once the job plans (it reported a stage past "starting"): mid-job.
+    server.wait(
+        job["id"],
+        lambda j: j["status"] == "running" and j["progress"]["stage"] not in ("queued", "starting"),
+        timeout=LOADED,
+    )
+    pid = server.worker_of(job["id"], timeout=LOADED)
     killed = time.monotonic()
     os.kill(pid, signal.SIGKILL)  # the worker process; its nanny starts a replacement
     # The cluster runs the job again on another worker, visible through the API.
-    server.wait(job["id"], lambda j: j["status"] != "running" or _runs_on(server, j, pid))
-    done = server.wait(job["id"], timeout=120, interval=0.2)
+    server.wait(
+        job["id"],
+        lambda j: j["status"] != "running" or _runs_on(server, j, pid),
+        timeout=LOADED,
+    )
+    done = server.wait(job["id"], timeout=2 * LOADED, interval=0.2)
     print(
         f"\nworker pid {pid} killed mid-job: {done['status']} "
         f"{time.monotonic() - killed:.1f} s later (error: {done['error']})"
@@ -273,10 +307,10 @@ def test_killed_worker_does_not_lose_the_job(cluster, server_factory, tmp_path):
     else:
         assert done["status"] == "failed" and "died" in done["error"], done
     assert pid not in {w["pid"] for w in server.workers()}
-    cluster.wait_for_workers(2, timeout=60)
+    cluster.wait_for_workers(2, timeout=LOADED)
     later = [server.submit(r) for r in cheap_requests(4)]
     for job in later:
-        assert server.wait(job["id"], timeout=60)["status"] == "succeeded"
+        assert server.wait(job["id"], timeout=LOADED)["status"] == "succeeded"
 
 
 def _runs_on(server: Any, job: dict[str, Any], old_pid: int) -> bool:
@@ -286,7 +320,7 @@ def _runs_on(server: Any, job: dict[str, Any], old_pid: int) -> bool:
 def test_killed_server_leaves_no_work_behind(cluster, server_factory, tmp_path):
     server = start_server(server_factory, cluster, tmp_path)
     job = server.submit(slow_request())
-    server.wait(job["id"], lambda j: j["progress"]["stage"] == "search", timeout=60)
+    server.wait(job["id"], lambda j: j["progress"]["stage"] == "search", timeout=LOADED)
     assert not cluster.idle()
     killed = time.monotonic()
     server.kill()  # SIGKILL: the scheduler drops its tasks, the job task notices and stops

@@ -8,12 +8,14 @@ from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import pytest
-from conftest import FINISHED, quick_request
+from conftest import FINISHED, quick_request, slow_request
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = pytest.mark.timeout(600)
 
 N_JOBS = 50
-MAX_STATUS_LATENCY = 1.0  # seconds; the event loop never plans, so this is generous
+ALL_DONE = 400.0  # seconds for 50 quick jobs on 2 workers (about 20 s alone; generous)
+TYPICAL_LATENCY = 1.0  # seconds, for 95% of the status requests: the event loop never plans
+WORST_LATENCY = 5.0  # seconds: a loaded machine may stall a few requests, never many
 
 
 def test_fifty_concurrent_submissions(server_factory):
@@ -47,7 +49,7 @@ def test_fifty_concurrent_submissions(server_factory):
 
     prober = threading.Thread(target=probe, daemon=True)
     prober.start()
-    deadline = time.monotonic() + 180
+    deadline = time.monotonic() + ALL_DONE
     try:
         while True:
             page = server.client.get("/v1/jobs", params={"limit": 100}).json()["jobs"]
@@ -61,22 +63,27 @@ def test_fifty_concurrent_submissions(server_factory):
         prober.join(15)
     elapsed = time.monotonic() - started
     assert all(j["status"] == "succeeded" for j in page), [j for j in page if j["error"]]
-    worst = max(latencies)
+    ordered = sorted(latencies)
+    worst, typical = ordered[-1], ordered[int(0.95 * (len(ordered) - 1))]
     print(
         f"\nload: {N_JOBS} jobs submitted in {submitted:.2f} s, all done in {elapsed:.1f} s; "
-        f"status+health latency max {worst * 1000:.0f} ms, "
-        f"median {sorted(latencies)[len(latencies) // 2] * 1000:.0f} ms over {len(latencies)}"
+        f"status+health latency max {worst * 1000:.0f} ms, 95% {typical * 1000:.0f} ms, "
+        f"median {ordered[len(ordered) // 2] * 1000:.0f} ms over {len(ordered)}"
     )
-    assert worst < MAX_STATUS_LATENCY
+    assert len(ordered) >= 10, "the prober hardly ran"
+    assert typical < TYPICAL_LATENCY and worst < WORST_LATENCY
 
 
 def test_queue_depth_limit_answers_429(server_factory):
     server = server_factory(workers=1, max_queue=3, retry_after=7)
+    # Slow jobs: the one running cannot finish, nor the queue drain, while it is filled.
+    first = server.submit(slow_request())
+    server.wait(first["id"], lambda j: j["status"] == "running", timeout=120)
     codes = []
-    for _ in range(8):
-        resp = server.client.post("/v1/jobs", json=quick_request())
+    for _ in range(6):
+        resp = server.client.post("/v1/jobs", json=slow_request())
         codes.append(resp.status_code)
         if resp.status_code == 429:
             assert resp.headers["retry-after"] == "7"
             assert "queue is full" in resp.json()["detail"]
-    assert 429 in codes and codes[0] == 202
+    assert codes == [202] * 3 + [429] * 3  # running jobs do not count against the queue

@@ -6,10 +6,13 @@ import os
 import time
 
 import pytest
-from conftest import quick_request, straight_request
+from conftest import quick_request, straight_request, wait_until
 from plan_checker import assert_valid_plan
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = pytest.mark.timeout(600)
+
+LOADED = 120.0
+"""Generous bound on what takes seconds alone (a worker's start-up, one job)."""
 
 
 def _gone(pid: int) -> bool:
@@ -35,29 +38,30 @@ def test_sigkill_mid_run_then_restart_finishes_every_job(server_factory, tmp_pat
         straight_request(300),
     ]
     jobs = [server.submit(r) for r in requests]
-    server.wait(jobs[0]["id"], lambda j: j["status"] == "running", timeout=30)
-    time.sleep(1.0)  # let the first jobs get well into planning
+    # Kill once the first job is planning (its worker reported a stage): it takes seconds.
+    server.wait(
+        jobs[0]["id"],
+        lambda j: j["status"] == "running" and j["progress"]["stage"] != "starting",
+        timeout=LOADED,
+    )
     pids = [w["pid"] for w in server.workers()]
     states = {j["id"]: server.job(j["id"])["status"] for j in jobs}
-    assert "running" in states.values() and "queued" in states.values(), states
+    assert states[jobs[0]["id"]] == "running" and "queued" in states.values(), states
 
     server.kill()
-    deadline = time.monotonic() + 10
-    while not all(_gone(p) for p in pids) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert all(_gone(p) for p in pids), "workers outlived the killed server"
+    wait_until(lambda: all(_gone(p) for p in pids), 60.0, "workers outlived the killed server")
 
     restarted = time.monotonic()
     again = server_factory(data_dir=data_dir)
-    finished = [again.wait(j["id"], timeout=150) for j in jobs]
+    finished = [again.wait(j["id"], timeout=2 * LOADED) for j in jobs]
     elapsed = time.monotonic() - restarted
     print(f"\nrestart: {len(jobs)} jobs finished {elapsed:.1f} s after the restart")
     for job, request in zip(finished, requests, strict=True):
         assert job["status"] == "succeeded", job
         plan = again.client.get(f"/v1/jobs/{job['id']}/plan").json()
         assert_valid_plan(request, plan)
-    interrupted = [j for j in finished if j["attempts"] >= 2]
-    assert interrupted, "no job was running when the server was killed"
+    # The first job was running when the server died: requeued at the restart, run again.
+    assert finished[0]["attempts"] == 2, finished[0]
 
 
 def test_one_server_per_data_dir(server_factory, tmp_path):
