@@ -92,15 +92,7 @@ def enclosing_radius(points: np.ndarray) -> np.ndarray:
     a2 = np.sum((p1 - p2) ** 2, axis=-1)
     b2 = np.sum((p0 - p2) ** 2, axis=-1)
     c2 = np.sum((p0 - p1) ** 2, axis=-1)
-    longest = np.maximum.reduce([a2, b2, c2])
-    # Obtuse or right triangle (or degenerate): the longest side is a diameter.
-    obtuse = 2.0 * longest >= a2 + b2 + c2
-    cross = (p1[..., 0] - p0[..., 0]) * (p2[..., 1] - p0[..., 1]) - (p1[..., 1] - p0[..., 1]) * (
-        p2[..., 0] - p0[..., 0]
-    )
-    with np.errstate(divide="ignore", invalid="ignore"):
-        circum = np.sqrt(a2 * b2 * c2) / (2.0 * np.abs(cross))
-    return np.where(obtuse, 0.5 * np.sqrt(longest), circum)
+    return np.sqrt(radius_squared(a2, b2, c2))
 
 
 def enclosing_centre(points: np.ndarray) -> np.ndarray:
@@ -165,7 +157,7 @@ def pair_margins(cell: CellConstraints, lower: np.ndarray, upper: np.ndarray) ->
     return worst.max(axis=2)
 
 
-def _radius_squared(a2: np.ndarray, b2: np.ndarray, c2: np.ndarray) -> np.ndarray:
+def radius_squared(a2: np.ndarray, b2: np.ndarray, c2: np.ndarray) -> np.ndarray:
     """Squared smallest-enclosing-circle radius of a triangle from its squared sides."""
     longest = np.maximum(np.maximum(a2, b2), c2)
     total = a2 + b2 + c2
@@ -198,7 +190,7 @@ def box_reach_radius(
     for i in (0, 1):
         for j in (0, 1):
             for k in (0, 1):
-                r2 = _radius_squared(d12[:, j, k], d02[:, i, k], d01[:, i, j])
+                r2 = radius_squared(d12[:, j, k], d02[:, i, k], d01[:, i, j])
                 worst = np.maximum(worst, r2)
     return np.sqrt(worst)
 

@@ -10,6 +10,9 @@ for every set; coordinates are local to the cell and scaled by R for conditionin
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -80,6 +83,15 @@ def separation_axis(fset: FeasibleSet) -> int:
     return b if extent[b] > extent[a] + 1e-9 else a
 
 
+@contextmanager
+def accepting_inaccurate() -> Iterator[None]:
+    """Silence cvxpy's "Solution may be inaccurate": callers accept OPTIMAL_INACCURATE on
+    purpose and certify every result against the exact constraints."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "Solution may be inaccurate", UserWarning)
+        yield
+
+
 def solve_cubes(
     tunnel: Tunnel, fset: FeasibleSet, radius: float, p: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -113,7 +125,8 @@ def solve_cubes_checked(
     try:
         # No warm start: the optimum is not unique, and results must not depend on history.
         options = {} if max_iter is None else {"max_iter": max_iter}
-        prog.problem.solve(solver=cp.CLARABEL, warm_start=False, **options)
+        with accepting_inaccurate():
+            prog.problem.solve(solver=cp.CLARABEL, warm_start=False, **options)
     except cp.SolverError:
         return np.empty((0, 3)), np.empty((0, 3)), True
     if prog.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or prog.h.value is None:

@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .constraints import radius_squared
 from .grid import GridBoxes
 from .tunnel import Tunnel, segment_distances
 
@@ -190,8 +191,6 @@ def _csr(pairs: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _reach_ok(tunnel: Tunnel, cells: CoverCells, radius: float, idx: np.ndarray) -> np.ndarray:
     """(M,) bool: the three cells may hold footholds within reach (1-Lipschitz radius test)."""
-    from .constraints import _radius_squared
-
     local = 0.5 * (cells.lower + cells.upper) - tunnel.offset[cells.wall]
     mid = tunnel.start[cells.wall] + local[:, None] * tunnel.tangent[cells.wall]
     half = 0.5 * (cells.upper - cells.lower)
@@ -201,7 +200,7 @@ def _reach_ok(tunnel: Tunnel, cells: CoverCells, radius: float, idx: np.ndarray)
         d = p[:, a] - p[:, b]
         return np.einsum("ij,ij->i", d, d)
 
-    r = np.sqrt(np.maximum(_radius_squared(sq(1, 2), sq(0, 2), sq(0, 1)), 0.0))
+    r = np.sqrt(np.maximum(radius_squared(sq(1, 2), sq(0, 2), sq(0, 1)), 0.0))
     return r - half[idx].max(axis=1) <= radius * (1 + CHECKER_SLACK) + 1e-12 * radius
 
 

@@ -15,6 +15,7 @@ import cvxpy as cp
 import numpy as np
 
 from .constraints import CORNER_SIGNS, EQUILIBRIUM_MARGIN, box_liftable, cell_constraints
+from .cubes import accepting_inaccurate
 from .search import BoxPath
 from .tunnel import Tunnel
 
@@ -110,7 +111,8 @@ def widen_path(
     cons += [lo_v >= wall_lo, hi_v <= wall_hi, hi_v - lo_v >= floor * (1 - 1e-6)]
     problem = cp.Problem(cp.Maximize(cp.sum(cp.log(hi_v - lo_v))), cons)
     try:
-        problem.solve(solver=cp.CLARABEL)
+        with accepting_inaccurate():
+            problem.solve(solver=cp.CLARABEL)
     except cp.SolverError:
         return path
     if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
