@@ -43,6 +43,8 @@ from .tunnel import Tunnel
 COVER_FIRST_FRACTION = 1 / 4  # level 0: cells of at most R/4
 COVER_MAX_LEVELS = 10
 MIN_BUDGET_SECONDS = 0.05  # a level this cheap is always worth running
+COVER_MIN_BOXES = 200_000  # "bound" may always build levels this large (about 0.5 s)
+COVER_MIN_BOXES_NO_GAIT = 2_000_000
 RATE_MARGIN = 1.5  # finer levels cost somewhat more per estimated box (measured up to 1.5x)
 
 
@@ -247,11 +249,13 @@ def refine_cover(
     exchanges: int | None,
     budget_seconds: float,
     max_boxes: int,
+    first_level_max_boxes: int | None = None,
     previous: CoverOutcome | None = None,
 ) -> CoverOutcome:
-    """Refine the cover until optimal (bound >= ``exchanges``), disconnected, or out of budget.
-
-    ``previous`` continues an earlier refinement (its levels are kept, its budget is not)."""
+    """Refine the cover until optimal (bound >= ``exchanges``), disconnected, or out of budget:
+    ``max_boxes`` estimated boxes per level (level 0: ``first_level_max_boxes``, default the
+    same), ``budget_seconds`` in all. ``previous`` continues an earlier refinement (its levels
+    are kept, its budget is not)."""
     out = previous or CoverOutcome()
     if out.proof is not None:
         return out
@@ -263,8 +267,9 @@ def refine_cover(
         last = out.levels[-1] if out.levels else None
         rate = RATE_MARGIN * last.seconds / max(1, last.estimate) if last else 0.0
         left = max(budget_seconds, MIN_BUDGET_SECONDS) - spent
+        cap = max_boxes if out.levels or first_level_max_boxes is None else first_level_max_boxes
         level = build_level(
-            tunnel, mu, radius, start, start_walls, target, last, exchanges, max_boxes, left, rate
+            tunnel, mu, radius, start, start_walls, target, last, exchanges, cap, left, rate
         )
         spent += level.seconds
         out.seconds += level.seconds
@@ -285,16 +290,14 @@ def refine_cover(
     return out
 
 
-def budget_for(mode: str, planning_seconds: float, found: bool, time_left: float | None) -> float:
-    """Seconds the certificate may take: as much again as planning for a bound ("bound"), more
-    when no gait was found (a proof or an honest "undecided" is the whole answer then), as
-    much as the time limit allows for "optimal"."""
+def cover_box_budget(mode: str, planner_boxes: int, found: bool, max_boxes: int) -> int:
+    """Largest estimated boxes of one cover level. ``"bound"`` sizes it by the planner's own
+    work (the grid boxes it enumerated; a level costs about as much per box), so that the
+    certificate costs about as much again as planning and, being counted in boxes rather than
+    seconds, comes out the same on every run. Without a gait the proof is the whole answer,
+    so it may go four times as far. ``"optimal"`` goes up to ``max_boxes``."""
     if mode == "optimal":
-        budget = float("inf")
-    elif found:
-        budget = planning_seconds
-    else:
-        budget = max(2.0 * planning_seconds, 1.0)
-    if time_left is not None:
-        budget = min(budget, max(0.0, time_left))
-    return budget
+        return max_boxes
+    if found:
+        return min(max_boxes, max(COVER_MIN_BOXES, planner_boxes))
+    return min(max_boxes, max(COVER_MIN_BOXES_NO_GAIT, 4 * planner_boxes))

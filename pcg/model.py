@@ -47,8 +47,9 @@ class PlanOptions:
         (``service.local_fanout``) takes 0 as one process per CPU, forked only for tunnels with
         enough candidate wall triples to pay for it, and 1 as its own process alone.
     certify : {"bound", "optimal", "off"}
-        ``"bound"`` attaches a lower bound to a gait within as much time again as planning
-        took, and tries for a proof when no gait is found; ``"optimal"`` refines the outer
+        ``"bound"`` attaches a lower bound to a gait, refining the outer cover about as far as
+        the planner's own work (counted in boxes: the same bound on every run), and tries for
+        a proof when no gait is found; ``"optimal"`` refines the outer
         cover until the bound meets the gait or a limit is hit; ``"off"`` skips it (then a plan
         without a gait is ``"undecided"``, never ``"no_path"``).
     max_cover_boxes : int

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import auto
 from .cells import FeasibleSet, candidate_triples
-from .certify import CoverOutcome, budget_for, refine_cover
+from .certify import CoverOutcome, cover_box_budget, refine_cover
 from .cubes import cubes_as_boxes
 from .diagnosis import diagnose
 from .fanout import ChunkResult, chunked, expand, solve_triples
@@ -183,7 +183,6 @@ def _certify(
     Returns the cover and the (possibly new) search result."""
     options = problem.options
     mu, radius = float(problem.friction), float(problem.robot_radius)
-    planning = time.perf_counter() - t_start
 
     def time_left() -> float | None:
         if options.time_budget is None:
@@ -192,7 +191,8 @@ def _certify(
 
     def refine(path: BoxPath | None, previous: CoverOutcome | None) -> CoverOutcome:
         exchanges = len(path.limb) if path is not None else None
-        budget = budget_for(options.certify, planning, path is not None, time_left())
+        planner_boxes = _grid_boxes_enumerated(stats)
+        left = time_left()
         return refine_cover(
             tunnel,
             mu,
@@ -201,8 +201,11 @@ def _certify(
             ends.start_walls,
             ends.target,
             exchanges=exchanges,
-            budget_seconds=budget,
-            max_boxes=options.max_cover_boxes,
+            budget_seconds=float("inf") if left is None else max(0.0, left),
+            max_boxes=cover_box_budget(
+                options.certify, planner_boxes, path is not None, options.max_cover_boxes
+            ),
+            first_level_max_boxes=options.max_cover_boxes,
             previous=previous,
         )
 
@@ -228,6 +231,14 @@ def _certify(
     stats.detail["cover_levels"] = cover.history()
     stats.detail["cover_stopped"] = cover.stopped
     return cover, found
+
+
+def _grid_boxes_enumerated(stats: Stats) -> int:
+    """Grid boxes the automatic mode enumerated over all its levels (0 in the literal mode)."""
+    levels = stats.detail.get("grid_levels")
+    if not isinstance(levels, list):
+        return 0
+    return sum(int(h.get("boxes") or 0) for h in levels if isinstance(h, dict))
 
 
 def _undecided(problem: PlanInput, stats: Stats, cover: CoverOutcome | None) -> Undecided:
@@ -258,19 +269,19 @@ def _undecided(problem: PlanInput, stats: Stats, cover: CoverOutcome | None) -> 
         )
     resolution = cover.levels[-1].resolution if cover.levels else 0.0
     where = f"the outer cover with cells of {resolution:.3g} still connects start and target"
-    if cover.stopped == "box_budget":
-        return Undecided(
-            "box_budget",
-            bound,
-            f"{where}{known}; its next level would exceed {problem.options.max_cover_boxes:,} "
-            "boxes (max_cover_boxes), so no proof was attempted past it",
-        )
     if problem.cubes_per_cell != "auto":
         return Undecided(
             "cubes",
             bound,
             f"the paper's {problem.cubes_per_cell} cubes per set found no gait, but {where}"
             f'{known}: try cubes_per_cell "auto" or a larger p',
+        )
+    if cover.stopped == "box_budget":
+        return Undecided(
+            "box_budget",
+            bound,
+            f"{where}{known}; its next level would exceed {problem.options.max_cover_boxes:,} "
+            "boxes (max_cover_boxes), so no proof was attempted past it",
         )
     if cover.stopped == "time_budget":
         return Undecided(

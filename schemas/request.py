@@ -99,9 +99,9 @@ class PlanRequest(BaseModel):
 
     certify: Literal["bound", "optimal", "off"] = Field(
         default="bound",
-        description='Extension: "bound" attaches a proven lower bound to a gait (at most as '
-        "much time again as planning) and tries to prove that no gait exists when none is "
-        'found; "optimal" refines until the bound meets the gait or a limit is hit; "off" '
+        description='Extension: "bound" attaches a proven lower bound to a gait (refining about '
+        "as far as the planner's own work, the same on every run) and tries to prove that no "
+        'gait exists when none is found; "optimal" refines until the bound meets the gait or a limit is hit; "off" '
         'skips it (a plan without a gait is then "undecided", never "no_path").',
     )
 
