@@ -101,8 +101,9 @@ class PlanRequest(BaseModel):
         default="bound",
         description='Extension: "bound" attaches a proven lower bound to a gait (refining about '
         "as far as the planner's own work, the same on every run) and tries to prove that no "
-        'gait exists when none is found; "optimal" refines until the bound meets the gait or a limit is hit; "off" '
-        'skips it (a plan without a gait is then "undecided", never "no_path").',
+        'gait exists when none is found; "optimal" refines until the bound meets the gait or a '
+        'limit is hit; "off" skips it (a plan without a gait is then "undecided", never '
+        '"no_path").',
     )
 
     @field_validator("cubes_per_cell", mode="wrap")
