@@ -48,6 +48,19 @@ COVER_MIN_BOXES_NO_GAIT = 2_000_000
 RATE_MARGIN = 1.5  # finer levels cost somewhat more per estimated box (measured up to 1.5x)
 
 
+@dataclass(frozen=True)
+class CoverProblem:
+    """What the outer cover bounds: the tunnel, friction, robot radius, start footholds (3,)
+    with their 0-based walls, and the target (3,)."""
+
+    tunnel: Tunnel
+    mu: float
+    radius: float
+    start: np.ndarray
+    start_walls: np.ndarray
+    target: np.ndarray
+
+
 @dataclass
 class CoverLevel:
     """One level of the outer cover and its searches.
@@ -156,12 +169,7 @@ def search_both_ways(
 
 
 def build_level(
-    tunnel: Tunnel,
-    mu: float,
-    radius: float,
-    start: np.ndarray,
-    start_walls,
-    target: np.ndarray,
+    problem: CoverProblem,
     previous: CoverLevel | None,
     exchanges: int | None,
     max_boxes: int,
@@ -172,13 +180,14 @@ def build_level(
     shortest gait known (None: none). Not built when its estimate exceeds ``max_boxes`` or,
     at ``seconds_per_box``, would take more than ``max_seconds``."""
     t0 = time.perf_counter()
-    target = np.asarray(target, float)
+    tunnel, mu, radius = problem.tunnel, problem.mu, problem.radius
+    target = np.asarray(problem.target, float)
     if previous is None:
         counts = cell_counts(tunnel, COVER_FIRST_FRACTION * radius)
     else:
         assert previous.counts is not None and previous.grid is not None
         counts = previous.counts * 2
-    cells = cover_cells(tunnel, counts, start, start_walls)
+    cells = cover_cells(tunnel, counts, problem.start, problem.start_walls)
     resolution = float(np.max(tunnel.length / counts))
     if previous is None:
         indptr, neighbours = _csr(pair_relation(tunnel, mu, radius, cells), len(cells.lower))
@@ -239,12 +248,7 @@ def _on_short_paths(level: CoverLevel, exchanges: int | None) -> np.ndarray:
 
 
 def refine_cover(
-    tunnel: Tunnel,
-    mu: float,
-    radius: float,
-    start: np.ndarray,
-    start_walls,
-    target: np.ndarray,
+    problem: CoverProblem,
     *,
     exchanges: int | None,
     budget_seconds: float,
@@ -268,9 +272,7 @@ def refine_cover(
         rate = RATE_MARGIN * last.seconds / max(1, last.estimate) if last else 0.0
         left = max(budget_seconds, MIN_BUDGET_SECONDS) - spent
         cap = max_boxes if out.levels or first_level_max_boxes is None else first_level_max_boxes
-        level = build_level(
-            tunnel, mu, radius, start, start_walls, target, last, exchanges, cap, left, rate
-        )
+        level = build_level(problem, last, exchanges, cap, left, rate)
         spent += level.seconds
         out.seconds += level.seconds
         if level.over_budget is not None:

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import auto
 from .cells import FeasibleSet, candidate_triples
-from .certify import CoverOutcome, cover_box_budget, refine_cover
+from .certify import CoverOutcome, CoverProblem, cover_box_budget, refine_cover
 from .cubes import cubes_as_boxes
 from .diagnosis import diagnose
 from .fanout import ChunkResult, chunked, expand, solve_triples
@@ -182,7 +182,14 @@ def _certify(
     still connects S and T but the grid found no gait, plan again with finer tolerances.
     Returns the cover and the (possibly new) search result."""
     options = problem.options
-    mu, radius = float(problem.friction), float(problem.robot_radius)
+    bounded = CoverProblem(
+        tunnel,
+        float(problem.friction),
+        float(problem.robot_radius),
+        ends.start,
+        np.asarray(ends.start_walls),
+        ends.target,
+    )
 
     def time_left() -> float | None:
         if options.time_budget is None:
@@ -194,12 +201,7 @@ def _certify(
         planner_boxes = _grid_boxes_enumerated(stats)
         left = time_left()
         return refine_cover(
-            tunnel,
-            mu,
-            radius,
-            ends.start,
-            ends.start_walls,
-            ends.target,
+            bounded,
             exchanges=exchanges,
             budget_seconds=float("inf") if left is None else max(0.0, left),
             max_boxes=cover_box_budget(
