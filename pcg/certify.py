@@ -191,7 +191,7 @@ def build_level(
     resolution = float(np.max(tunnel.length / counts))
     if previous is None:
         indptr, neighbours = _csr(pair_relation(tunnel, mu, radius, cells), len(cells.lower))
-        estimate = count_boxes(indptr, neighbours, cells)
+        estimate = count_boxes(indptr)
     else:
         keep = _on_short_paths(previous, exchanges)
         estimate = 8 * int(keep.sum())

@@ -11,9 +11,13 @@ def diagnose(
     """The no-gait diagnosis; with a ``proof`` (pcg.model.Proof) it reports the proof's
     reachable region, with ``undecided`` (pcg.model.Undecided) its reason."""
     reached = np.asarray(reached, dtype=int)
-    touched = set(np.unique(np.asarray(box_walls)[reached]).tolist()) if reached.size else set()
-    start_walls = set(tunnel.wall_of(start).tolist())
-    touched |= start_walls
+    if proof is not None:  # the proof's region is what a gait could reach at all
+        touched = {w - 1 for w in proof.reached_walls}
+    elif reached.size:
+        touched = set(np.unique(np.asarray(box_walls)[reached]).tolist())
+    else:
+        touched = set()
+    touched |= set(tunnel.wall_of(start).tolist())
     never = [w + 1 for w in range(tunnel.n_walls) if w not in touched]
     target_walls = sorted(set(tunnel.wall_of(target).tolist()))
     if reached.size:
@@ -28,8 +32,6 @@ def diagnose(
     literal = problem.cubes_per_cell != "auto"
     finer = literal or bool(stats.detail.get("finer_may_help", False))
     if proof is not None:
-        touched = set(w - 1 for w in proof.reached_walls) | start_walls
-        never = [w + 1 for w in range(tunnel.n_walls) if w not in touched]
         finer = False
         hint = (
             f"no gait exists: the outer cover with cells of {proof.resolution:.3g} disconnects "

@@ -190,21 +190,26 @@ def _csr(pairs: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _reach_ok(tunnel: Tunnel, cells: CoverCells, radius: float, idx: np.ndarray) -> np.ndarray:
-    """(M,) bool: the three cells may hold footholds within reach (1-Lipschitz radius test)."""
+    """(M,) bool: the three cells may hold footholds within reach (1-Lipschitz radius test),
+    computed in chunks of _BOX_CHUNK boxes."""
     local = 0.5 * (cells.lower + cells.upper) - tunnel.offset[cells.wall]
     mid = tunnel.start[cells.wall] + local[:, None] * tunnel.tangent[cells.wall]
     half = 0.5 * (cells.upper - cells.lower)
-    p = mid[idx]  # (M, 3, 2)
+    limit = radius * (1 + CHECKER_SLACK) + 1e-12 * radius
+    ok = np.empty(idx.shape[0], bool)
+    for c in range(0, idx.shape[0], _BOX_CHUNK):
+        chunk = idx[c : c + _BOX_CHUNK]
+        p = mid[chunk]  # (K, 3, 2)
+        a2, b2, c2 = (
+            np.einsum("ij,ij->i", d, d)
+            for d in (p[:, 1] - p[:, 2], p[:, 0] - p[:, 2], p[:, 0] - p[:, 1])
+        )
+        r = np.sqrt(np.maximum(radius_squared(a2, b2, c2), 0.0))
+        ok[c : c + _BOX_CHUNK] = r - half[chunk].max(axis=1) <= limit
+    return ok
 
-    def sq(a: int, b: int) -> np.ndarray:
-        d = p[:, a] - p[:, b]
-        return np.einsum("ij,ij->i", d, d)
 
-    r = np.sqrt(np.maximum(radius_squared(sq(1, 2), sq(0, 2), sq(0, 1)), 0.0))
-    return r - half[idx].max(axis=1) <= radius * (1 + CHECKER_SLACK) + 1e-12 * radius
-
-
-def count_boxes(indptr: np.ndarray, neighbours: np.ndarray, cells: CoverCells) -> int:
+def count_boxes(indptr: np.ndarray) -> int:
     """Upper bound on the boxes the cover enumerates (before the reach test)."""
     degree = np.diff(indptr)
     return int(3 * np.sum(degree.astype(np.int64) ** 2))
@@ -241,13 +246,7 @@ def enumerate_cover(
     keys = (idx[:, 0] * n + idx[:, 1]) * n + idx[:, 2]
     _, first = np.unique(keys, return_index=True)
     idx = idx[np.sort(first)]
-    keep = np.concatenate(
-        [
-            _reach_ok(tunnel, cells, radius, idx[c : c + _BOX_CHUNK])
-            for c in range(0, len(idx), _BOX_CHUNK)
-        ]
-    )
-    idx = idx[keep]
+    idx = idx[_reach_ok(tunnel, cells, radius, idx)]
     pair_keys = np.sort(neighbours.astype(np.int64) + n * np.repeat(np.arange(n), np.diff(indptr)))
     liftable = np.empty(idx.shape, bool)
     for x in range(3):
@@ -306,12 +305,6 @@ def refined_boxes(
     rows, which = np.nonzero(keep)
     idx = child(parent[rows], CHILD_BITS[which])
     liftable = liftable[rows, which]
-    reach = np.concatenate(
-        [
-            _reach_ok(tunnel, cells, radius, idx[c : c + _BOX_CHUNK])
-            for c in range(0, len(idx), _BOX_CHUNK)
-        ]
-        or [np.zeros(0, bool)]
-    )
+    reach = _reach_ok(tunnel, cells, radius, idx)
     idx, liftable = idx[reach], liftable[reach]
     return GridBoxes(idx, cells.lower[idx], cells.upper[idx], liftable, cells.wall[idx])
