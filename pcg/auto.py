@@ -27,6 +27,7 @@ from .cells import FeasibleSet
 from .fibres import FibreSearch, fibre_path, search_fibres
 from .grid import AxisGrid, GridBoxes, axis_grids, enumerate_boxes
 from .model import Boxes, GaitSearch, GraphRecord, PlanInput, ProgressCallback, Stats
+from .planning import Planning
 from .search import BoxPath
 from .tunnel import Tunnel, wall_triple
 from .validate import Endpoints
@@ -43,19 +44,13 @@ FALLBACK_TOLERANCE_FACTOR = 0.1
 Route = tuple[list[int], list[int]]
 
 
-def plan_auto(
-    tunnel: Tunnel,
-    sets: list[FeasibleSet],
-    set_cubes: list[tuple[np.ndarray, np.ndarray]],
-    problem: PlanInput,
-    ends: Endpoints,
-    stats: Stats,
-    report: ProgressCallback,
-    persist: bool = False,
-) -> GaitSearch:
-    """Plan on refined grids. ``set_cubes[i]`` holds set i's largest cube (p = 1) as (lower,
-    upper) (1, 3) arrays. ``persist``: keep refining where no new cells are reached (the outer
-    cover says S and T may still connect), up to the finest level and the box limit."""
+def plan_auto(planning: Planning, problem: PlanInput, persist: bool = False) -> GaitSearch:
+    """Plan on refined grids. ``planning.set_cubes[i]`` holds set i's largest cube (p = 1) as
+    (lower, upper) (1, 3) arrays. ``persist``: keep refining where no new cells are reached
+    (the outer cover says S and T may still connect), up to the finest level and the box
+    limit."""
+    tunnel, sets, set_cubes = planning.tunnel, planning.sets, planning.set_cubes
+    ends, stats, report = planning.ends, planning.stats, planning.report
     radius = float(problem.robot_radius)
     options = problem.options
     tolerance = options.min_segment_fraction * radius

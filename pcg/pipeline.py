@@ -31,9 +31,10 @@ from .model import (
     Undecided,
 )
 from .partition import count_subcubes, search_graph, subcube_graph, subcubes
+from .planning import Planning
 from .search import BoxPath, SearchResult, search_boxes
-from .tunnel import Tunnel, wall_triple
-from .validate import Endpoints, validate
+from .tunnel import wall_triple
+from .validate import validate
 
 Mapper = Callable[[Callable[..., ChunkResult], list[tuple[Any, ...]]], Sequence[ChunkResult]]
 """``mapper(fn, args_list)`` returns ``[fn(*args) for args in args_list]``, computed anywhere
@@ -112,15 +113,14 @@ def plan(
     stats.detail["work_unit_seconds"] = work_cells + work_cubes
     stats.detail["solver_failures"] = sum(r.solver_failures for r in results)
     report("cells", 1.0)
+    planning = Planning(tunnel, sets, set_cubes, ends, stats, report)
     if problem.cubes_per_cell == "auto":
-        found = auto.plan_auto(tunnel, sets, set_cubes, problem, ends, stats, report)
+        found = auto.plan_auto(planning, problem)
     else:
-        found = _plan_literal(tunnel, sets, set_cubes, problem, ends, stats, report)
+        found = _plan_literal(planning, problem)
     cover = None
     if problem.options.certify != "off":
-        cover, found = _certify(
-            tunnel, sets, set_cubes, problem, ends, stats, report, found, t_start
-        )
+        cover, found = _certify(planning, problem, found, t_start)
     path, boxes, used_sets, graph = found.path, found.boxes, found.used_sets, found.graph
     certificate, proof, undecided = None, None, None
     status: Status
@@ -168,20 +168,13 @@ def plan(
 
 
 def _certify(
-    tunnel: Tunnel,
-    sets: list[FeasibleSet],
-    set_cubes: list[tuple[np.ndarray, np.ndarray]],
-    problem: PlanInput,
-    ends: Endpoints,
-    stats: Stats,
-    report: ProgressCallback,
-    found: GaitSearch,
-    t_start: float,
+    planning: Planning, problem: PlanInput, found: GaitSearch, t_start: float
 ) -> tuple[CoverOutcome, GaitSearch]:
     """Refine the outer cover for a bound (or a proof); in the automatic mode, while the cover
     still connects S and T but the grid found no gait, plan again with finer tolerances.
     Returns the cover and the (possibly new) search result."""
     options = problem.options
+    tunnel, ends, stats = planning.tunnel, planning.ends, planning.stats
     bounded = CoverProblem(
         tunnel,
         float(problem.friction),
@@ -211,7 +204,7 @@ def _certify(
             previous=previous,
         )
 
-    report("certify", 0.0)
+    planning.report("certify", 0.0)
     cover = refine(found.path, None)
     fraction = options.min_segment_fraction
     while (
@@ -226,7 +219,7 @@ def _certify(
         finer = dataclasses.replace(
             problem, options=dataclasses.replace(options, min_segment_fraction=fraction)
         )
-        found = auto.plan_auto(tunnel, sets, set_cubes, finer, ends, stats, report, persist=True)
+        found = auto.plan_auto(planning, finer, persist=True)
         stats.detail["min_segment_fraction_used"] = fraction
         cover = refine(found.path, cover)
     stats.seconds["certify"] = cover.seconds
@@ -312,16 +305,10 @@ def _set_record(fset: FeasibleSet) -> ConvexSetRecord:
     )
 
 
-def _plan_literal(
-    tunnel: Tunnel,
-    sets: list[FeasibleSet],
-    set_cubes: list[tuple[np.ndarray, np.ndarray]],
-    problem: PlanInput,
-    ends: Endpoints,
-    stats: Stats,
-    report: ProgressCallback,
-) -> GaitSearch:
+def _plan_literal(planning: Planning, problem: PlanInput) -> GaitSearch:
     """The paper's mode: search its p cubes per set, implicitly or on the full arrangement."""
+    sets, set_cubes = planning.sets, planning.set_cubes
+    ends, stats, report = planning.ends, planning.stats, planning.report
     radius = float(problem.robot_radius)
     cubes, used = cubes_as_boxes(sets, set_cubes)
     start, target = ends.start, ends.target
