@@ -17,7 +17,8 @@ from plan_checker import assert_valid_plan  # noqa: E402
 from tunnels import GAP  # noqa: E402
 
 from schemas.examples import example_names, load_example  # noqa: E402
-from service.cli import check_processes, main  # noqa: E402
+from service.cli import main  # noqa: E402
+from service.cli.check import check_processes  # noqa: E402
 from service.local_fanout import available_cpus  # noqa: E402
 
 pytestmark = pytest.mark.timeout(300)

@@ -1,0 +1,37 @@
+"""The ``pcg`` command: ``plan`` one request, ``check`` tunnel designs, ``serve`` the HTTP API.
+
+One module per sub-command, each with its ``add_parser``; what they share is in ``common``.
+
+Exit codes of ``pcg plan``: 0 a gait was found, 3 proven no path, 4 undecided (neither a gait
+nor a proof within the budget), 2 invalid request (one line on stderr naming the field and the
+reason), 1 the planner failed (problem too large).
+``pcg check`` exits 0 only if every design is traversable (or undecided, with --undecided-ok).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from service.cli import check, plan, serve
+
+COMMANDS = (plan, check, serve)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pcg", description="PCG foothold planner")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for command in COMMANDS:
+        command.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    code: int = args.func(args)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

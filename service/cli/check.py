@@ -1,0 +1,135 @@
+"""``pcg check``: plan tunnel designs; exit 0 only if all are traversable (JUnit XML for CI)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from service.cli.common import (
+    CERTIFY_CHOICES,
+    CERTIFY_HELP,
+    EXIT_FOUND,
+    EXIT_INVALID,
+    EXIT_NO_PATH,
+    EXIT_UNDECIDED,
+    WORKERS_HELP,
+    Outcome,
+    UsageError,
+    load_request,
+    plan_document,
+    verdict,
+)
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    c = sub.add_parser("check", help="plan tunnel designs; exit 0 only if all are traversable")
+    c.add_argument("files", nargs="+", metavar="FILE")
+    c.add_argument("--junit", metavar="REPORT.xml", help="write a JUnit XML report")
+    c.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
+    c.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
+    c.add_argument(
+        "--undecided-ok",
+        action="store_true",
+        help="accept undecided designs (exit 0; skipped in the JUnit report)",
+    )
+    c.set_defaults(func=cmd_check)
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    names = list(args.files)
+    processes = check_processes(args.workers, len(names))
+    if processes > 1:
+        # Designs side by side, each planned in one process; lines keep the files' order.
+        from service.local_fanout import process_context
+
+        with ProcessPoolExecutor(processes, mp_context=process_context()) as pool:
+            outcomes = pool.map(check_one, names, [1] * len(names), [args.certify] * len(names))
+            cases = _report(names, outcomes)
+    else:
+        cases = _report(names, (check_one(name, args.workers, args.certify) for name in names))
+    if args.junit:
+        Path(args.junit).write_bytes(junit_xml(cases, args.undecided_ok))
+    accepted = {EXIT_FOUND, EXIT_UNDECIDED} if args.undecided_ok else {EXIT_FOUND}
+    return 0 if all(o.code in accepted and o.result is not None for _, o in cases) else 1
+
+
+def check_processes(workers: int, designs: int) -> int:
+    """How many designs ``pcg check`` plans at once: ``workers`` (0 = one per CPU), at most one
+    per design. A single design is planned alone and fans its cells out instead."""
+    from service.local_fanout import available_cpus
+
+    wanted = available_cpus() if workers <= 0 else workers
+    return max(1, min(wanted, designs)) if designs > 1 else 1
+
+
+def check_one(name: str, workers: int, certify: str | None = None) -> Outcome:
+    """Plan one design file for ``pcg check``; the outcome without the bulky pipeline output."""
+    try:
+        outcome = plan_document(load_request(name, None), workers, certify)
+    except UsageError as exc:
+        return Outcome(EXIT_INVALID, error=str(exc))
+    outcome.request = outcome.output = None
+    return outcome
+
+
+def _report(names: list[str], outcomes: Iterable[Outcome]) -> list[tuple[str, Outcome]]:
+    cases = []
+    for name, outcome in zip(names, outcomes, strict=True):
+        cases.append((name, outcome))
+        sys.stdout.write(_check_line(name, outcome) + "\n")
+        sys.stdout.flush()
+    return cases
+
+
+def _check_line(name: str, outcome: Outcome) -> str:
+    if outcome.result is None:
+        return f"ERROR {name}: {outcome.error}"
+    label = {EXIT_FOUND: "PASS", EXIT_NO_PATH: "FAIL", EXIT_UNDECIDED: "UNDECIDED"}[outcome.code]
+    return f"{label} {name}: {verdict(outcome.result)}, {outcome.seconds:.2f} s"
+
+
+def junit_xml(cases: Sequence[tuple[str, Outcome]], undecided_ok: bool = False) -> bytes:
+    """A JUnit XML report: one testsuite, one testcase per design file. A proven "no path" is a
+    failure; an undecided design is an error (skipped with ``undecided_ok``), as is an invalid
+    one."""
+    failures = sum(1 for _, o in cases if o.result is not None and o.code == EXIT_NO_PATH)
+    undecided = sum(1 for _, o in cases if o.result is not None and o.code == EXIT_UNDECIDED)
+    errors = sum(1 for _, o in cases if o.result is None) + (0 if undecided_ok else undecided)
+    suite = ET.Element(
+        "testsuite",
+        name="pcg check",
+        tests=str(len(cases)),
+        failures=str(failures),
+        errors=str(errors),
+        skipped=str(undecided if undecided_ok else 0),
+        time=f"{sum(o.seconds for _, o in cases):.3f}",
+    )
+    for name, outcome in cases:
+        case = ET.SubElement(
+            suite, "testcase", classname="pcg.check", name=name, time=f"{outcome.seconds:.3f}"
+        )
+        if outcome.result is None:
+            ET.SubElement(case, "error", message=outcome.error, type="invalid").text = outcome.error
+        elif outcome.code == EXIT_NO_PATH:
+            text = verdict(outcome.result)
+            node = ET.SubElement(case, "failure", message=text, type="no_path")
+            evidence = {k: outcome.result.get(k) for k in ("proof", "diagnosis")}
+            node.text = json.dumps(evidence, indent=1, default=str)
+        elif outcome.code == EXIT_UNDECIDED:
+            text = verdict(outcome.result)
+            kind = "skipped" if undecided_ok else "error"
+            node = ET.SubElement(case, kind, message=text, type="undecided")
+            node.text = json.dumps(outcome.result.get("undecided"), indent=1, default=str)
+        else:
+            out = ET.SubElement(case, "system-out")
+            out.text = verdict(outcome.result)
+    root = ET.Element("testsuites")
+    root.append(suite)
+    ET.indent(root)
+    report: bytes = ET.tostring(root, encoding="utf-8", xml_declaration=True)
+    return report

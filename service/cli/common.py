@@ -1,0 +1,134 @@
+"""What the ``pcg`` commands share: reading a request, planning it, exit codes and verdicts."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+EXIT_FOUND, EXIT_FAILED, EXIT_INVALID, EXIT_NO_PATH, EXIT_UNDECIDED = 0, 1, 2, 3, 4
+EXIT_OF_STATUS = {"found": EXIT_FOUND, "no_path": EXIT_NO_PATH, "undecided": EXIT_UNDECIDED}
+
+
+class UsageError(Exception):
+    """The request could not be read or is invalid: exit 2 with this one-line reason."""
+
+
+@dataclass
+class Outcome:
+    """What planning one request file gave: a result, or an error line and exit code."""
+
+    code: int
+    result: dict[str, Any] | None = None
+    error: str = ""
+    seconds: float = 0.0
+    request: dict[str, Any] | None = None
+    output: Any = None
+
+
+def load_request(path: str | None, example: str | None) -> dict[str, Any]:
+    """The request document from a file, stdin (``-``) or a packaged example."""
+    from schemas.examples import load_example
+
+    if example is not None:
+        try:
+            return load_example(example)
+        except KeyError as exc:
+            raise UsageError(str(exc.args[0])) from None
+    if path is None:
+        raise UsageError("give a REQUEST.json file (or - for stdin) or --example NAME")
+    try:
+        text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise UsageError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"{path} is not UTF-8 text") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UsageError(
+            f"malformed JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"
+        ) from None
+    if not isinstance(data, dict):
+        raise UsageError("the request must be a JSON object")
+    return data
+
+
+def plan_document(
+    document: dict[str, Any], workers: int = 0, certify: str | None = None
+) -> Outcome:
+    """Validate and plan one request document (no files written) on ``workers`` processes
+    (0: one per CPU, forked only for large tunnels: service.local_fanout); ``certify``
+    overrides the request's field of that name."""
+    from pcg.errors import PCGError
+    from schemas.convert import output_to_result, request_to_input
+    from schemas.request import PlanRequest
+    from service.failures import failure_message, is_invalid_request
+    from service.local_fanout import plan_locally
+
+    started = time.perf_counter()
+    try:
+        fields = document if certify is None else {**document, "certify": certify}
+        problem = request_to_input(PlanRequest.model_validate(fields), workers=workers)
+        output = plan_locally(problem)
+    except (ValidationError, PCGError) as exc:
+        message = failure_message(exc)
+        if is_invalid_request(exc):
+            return Outcome(EXIT_INVALID, error=str(message))
+        return Outcome(EXIT_FAILED, error=f"planner failed: {message}")
+    result = output_to_result(output).model_dump(mode="json")
+    code = EXIT_OF_STATUS[result["status"]]
+    return Outcome(
+        code, result, seconds=time.perf_counter() - started, request=document, output=output
+    )
+
+
+def verdict(result: dict[str, Any]) -> str:
+    """One phrase for a result: "traversable (13 exchanges, optimal >= 12)", "NOT traversable
+    (proven at cells of 3.75; ...)" or "undecided (time budget): ..."."""
+    status = result["status"]
+    if status == "found":
+        certificate = result.get("certificate")
+        n = result["exchanges"]
+        if certificate is None:
+            return f"traversable ({n} exchanges, no bound: certify off)"
+        if certificate["optimal"]:
+            return f"traversable ({n} exchanges, optimal)"
+        return f"traversable ({n} exchanges, optimal >= {certificate['lower_bound']})"
+    if status == "no_path":
+        proof = result.get("proof") or {}
+        return (
+            f"NOT traversable (proven at cells of {proof.get('resolution', 0):.3g}; the start "
+            f"reaches only walls {proof.get('reached_walls')})"
+        )
+    undecided = result.get("undecided") or {}
+    reason = str(undecided.get("reason", "unknown")).replace("_", " ")
+    return f"undecided ({reason}): {one_line(str(undecided.get('message', '')), 200)}"
+
+
+def one_line(text: str, limit: int) -> str:
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def fail(code: int, message: str) -> int:
+    sys.stderr.write(one_line(message, 2000) + "\n")
+    return code
+
+
+WORKERS_HELP = (
+    "processes (default 0: one per CPU; 1: this process only): plan solves a large tunnel's "
+    "cells on them, check plans that many designs at once"
+)
+
+
+CERTIFY_CHOICES = ("bound", "optimal", "off")
+CERTIFY_HELP = (
+    "override the request's certify: a lower bound on the exchanges (bound, default), refine "
+    "until it proves the gait optimal (optimal), or none (off)"
+)

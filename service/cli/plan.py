@@ -1,0 +1,61 @@
+"""``pcg plan``: plan one request; the plan JSON goes to stdout or ``-o``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from service.cli.common import (
+    CERTIFY_CHOICES,
+    CERTIFY_HELP,
+    EXIT_FOUND,
+    EXIT_INVALID,
+    WORKERS_HELP,
+    UsageError,
+    fail,
+    load_request,
+    plan_document,
+    verdict,
+)
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("plan", help="plan one request; the plan JSON goes to stdout or -o")
+    p.add_argument("request", nargs="?", metavar="REQUEST.json", help="request file, - for stdin")
+    p.add_argument("--example", metavar="NAME", help="plan a packaged example instead")
+    p.add_argument("-o", "--output", metavar="PLAN.json")
+    p.add_argument("--mcap", metavar="PLAN.mcap", help="also write the MCAP archive")
+    p.add_argument("--svg", metavar="PLAN.svg", help="also draw the plan")
+    p.add_argument("--indent", type=int, default=None, help="pretty-print the JSON")
+    p.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
+    p.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
+    p.set_defaults(func=cmd_plan)
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    try:
+        document = load_request(args.request, args.example)
+    except UsageError as exc:
+        return fail(EXIT_INVALID, str(exc))
+    outcome = plan_document(document, args.workers, args.certify)
+    if outcome.result is None:
+        return fail(outcome.code, outcome.error)
+    if outcome.code != EXIT_FOUND:
+        sys.stderr.write(f"pcg plan: {verdict(outcome.result)}\n")
+    text = json.dumps(outcome.result, indent=args.indent, allow_nan=False)
+    if args.output:
+        Path(args.output).write_text(text + "\n", encoding="utf-8")
+    else:
+        sys.stdout.write(text + "\n")
+    if args.mcap:
+        from service.archive.writer import write_archive
+
+        meta = {"written_by": "pcg plan", "planning_seconds": f"{outcome.seconds:.3f}"}
+        write_archive(Path(args.mcap), document, outcome.output, outcome.result, meta)
+    if args.svg:
+        from service.archive.svg import render_plan_svg
+
+        Path(args.svg).write_text(render_plan_svg(document, outcome.result), encoding="utf-8")
+    return outcome.code

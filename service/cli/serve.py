@@ -1,0 +1,67 @@
+"""``pcg serve``: run the HTTP service (settings also from PCG_* variables)."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from service.cli.common import EXIT_INVALID, fail
+
+
+def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    s = sub.add_parser("serve", help="run the HTTP service (settings also from PCG_* variables)")
+    s.add_argument("--host")
+    s.add_argument("--port", type=int)
+    s.add_argument("--data-dir", type=Path)
+    s.add_argument("--workers", type=int, help="processes of the local pool")
+    s.add_argument(
+        "--executor",
+        metavar="local|tcp://HOST:8786",
+        help="where jobs run: the local process pool (default) or a Dask scheduler address",
+    )
+    s.add_argument("--job-timeout", type=float, metavar="S")
+    s.add_argument("--max-queue", type=int)
+    s.add_argument("--log-level")
+    s.set_defaults(func=cmd_serve)
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from service.api.app import create_app
+    from service.settings import Settings
+
+    overrides = {
+        k: v
+        for k, v in {
+            "host": args.host,
+            "port": args.port,
+            "data_dir": args.data_dir,
+            "workers": args.workers,
+            "executor": args.executor,
+            "job_timeout": args.job_timeout,
+            "max_queue": args.max_queue,
+            "log_level": args.log_level,
+        }.items()
+        if v is not None
+    }
+    try:
+        settings = Settings(**overrides)
+    except ValidationError as exc:
+        return fail(
+            EXIT_INVALID, f"invalid setting: {exc.errors()[0]['loc'][0]}: {exc.errors()[0]['msg']}"
+        )
+    logging.basicConfig(
+        level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
+    uvicorn.run(
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level=settings.log_level.lower(),
+        timeout_graceful_shutdown=int(settings.shutdown_timeout),
+    )
+    return 0
