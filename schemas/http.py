@@ -42,8 +42,18 @@ class WorkerCounts(BaseModel):
     busy: int = Field(ge=0)
 
 
+class DiskSpace(BaseModel):
+    """Free space of the data directory against the floor below which jobs are refused (507)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    free_bytes: int = Field(ge=0)
+    min_free_bytes: int = Field(ge=0, description="PCG_MIN_FREE_BYTES (0 = no floor).")
+
+
 class Health(BaseModel):
-    """Liveness: ``ok`` when the scheduler runs and at least one worker is alive."""
+    """Liveness: ``ok`` when the scheduler runs, at least one worker is alive and the data
+    directory has at least ``min_free_bytes`` free; otherwise ``degraded``, with ``reason``."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -51,6 +61,8 @@ class Health(BaseModel):
     workers: WorkerCounts
     queued: int = Field(ge=0)
     running: int = Field(ge=0)
+    reason: str | None = Field(default=None, description="Why the status is degraded.")
+    disk: DiskSpace | None = Field(default=None, description="Free space of the data dir.")
 
 
 class WorkerStatus(BaseModel):

@@ -15,6 +15,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from schemas.convert import RequestLimits
 from service.local_fanout import available_cpus
+from service.units import parse_duration, parse_size
 
 LOCAL_EXECUTOR = "local"
 # A Dask scheduler address, protocol://host[:port], with the protocols of Dask's comm layer.
@@ -57,7 +58,7 @@ class Settings(BaseSettings):
     max_cubes_per_cell: int = Field(default=64, ge=1)
     max_subcubes: int | None = Field(default=None, gt=0, description="Planner's arrangement cap.")
     max_queue: int = Field(default=1000, ge=1, description="Queued jobs over: 429.")
-    retry_after: int = Field(default=5, ge=1, description="Retry-After seconds with a 429.")
+    retry_after: int = Field(default=5, ge=1, description="Retry-After seconds with a 429 or 507.")
     api_token: SecretStr | None = Field(default=None, description="Bearer token, if set.")
     precheck: bool = Field(
         default=True, description="Validate the geometry and postures at POST time (422)."
@@ -67,6 +68,36 @@ class Settings(BaseSettings):
     shutdown_timeout: float = Field(default=5.0, gt=0)
     page_size: int = Field(default=20, ge=1, le=1000)
     log_level: str = "info"
+    # Disk and retention (sizes take K/M/G suffixes, ages s/m/h/d/w, e.g. "256M", "7d").
+    min_free_bytes: int = Field(
+        default=256 * 1024 * 1024,
+        ge=0,
+        description="Below this many free bytes in the data dir: POST /v1/jobs answers 507 and "
+        "/healthz says degraded (0 = no floor).",
+    )
+    retention_max_age: float = Field(
+        default=0.0,
+        ge=0,
+        description="Delete finished jobs this many seconds after they finished (0 = never).",
+    )
+    retention_max_bytes: int = Field(
+        default=0,
+        ge=0,
+        description="Delete the oldest finished jobs while the job folders hold more (0 = no cap).",
+    )
+    retention_interval: float = Field(
+        default=300.0, gt=0, description="Seconds between two retention sweeps of the server."
+    )
+
+    @field_validator("min_free_bytes", "retention_max_bytes", mode="before")
+    @classmethod
+    def _size(cls, value: object) -> int:
+        return parse_size(value)
+
+    @field_validator("retention_max_age", "retention_interval", mode="before")
+    @classmethod
+    def _age(cls, value: object) -> float:
+        return parse_duration(value)
 
     @field_validator("executor")
     @classmethod

@@ -11,17 +11,22 @@ from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import Depends, FastAPI
-from fastapi.openapi.docs import get_swagger_ui_html
-from fastapi.responses import HTMLResponse, JSONResponse
 
 import pcg
 from schemas.http import ErrorResponse, ValidationErrorResponse
+from schemas.limits import TIME_BUDGET_SHARE
+from service.api.auth import BearerTokenGuard
 from service.api.deps import require_token
+from service.api.disk_full import install_disk_full_handlers
+from service.api.docs import install_docs
 from service.api.errors import install_error_handlers
+from service.api.head import HeadAsGet
 from service.api.limits import BodySizeLimit
 from service.api.routers import health, jobs, views, workers
+from service.datadir import open_data_dir
 from service.executors.local import Executor, SpawnPool
 from service.executors.worker import WorkerConfig
+from service.jobs.retention import Policy, Sweeper, tidy_at_startup
 from service.jobs.scheduler import Scheduler
 from service.jobs.store import JobStore
 from service.settings import Settings
@@ -32,18 +37,31 @@ DESCRIPTION = """Plans foothold sequences for 3-limb spider robots in planar tun
 
 Submit a plan request to `POST /v1/jobs`, follow `GET /v1/jobs/{id}` until it has finished, then
 fetch `GET /v1/jobs/{id}/plan` and `GET /v1/jobs/{id}/archive.mcap`."""
+OPENAPI_URL = "/openapi.json"
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
-    """Build the service; the executor and scheduler start with the app's lifespan."""
+def create_app(settings: Settings | None = None, opened_store: JobStore | None = None) -> FastAPI:
+    """Build the service; the executor and scheduler start with the app's lifespan.
+
+    ``opened_store`` is the data dir's store when the caller opened it already (``pcg serve``
+    does, to report an unusable data dir in one line); otherwise the lifespan opens it.
+    """
     settings = settings or Settings()
     secured = settings.token is not None
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         data_dir = settings.data_dir.resolve()
-        (data_dir / "jobs").mkdir(parents=True, exist_ok=True)
-        store = JobStore(data_dir / "jobs.sqlite3")
+        store = opened_store or open_data_dir(data_dir)
+        # No worker runs yet: whatever a crash left half-written goes now.
+        if removed := tidy_at_startup(store, data_dir / "jobs"):
+            log.info("removed %d partial file(s) or folder(s) of unfinished writes", removed)
+        sweeper = Sweeper(
+            store,
+            data_dir / "jobs",
+            Policy(settings.retention_max_age, settings.retention_max_bytes),
+            settings.retention_interval,
+        )
         scheduler = Scheduler(
             store,
             _executor(settings),
@@ -54,11 +72,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         app.state.settings, app.state.store, app.state.scheduler = settings, store, scheduler
         scheduler.start()
+        sweeper.start()
         where = settings.executor if settings.uses_dask else f"{settings.workers} local workers"
         log.info("PCG service ready: jobs run on %s, data in %s", where, data_dir)
         try:
             yield
         finally:
+            sweeper.stop()
             scheduler.stop()
             store.close()
 
@@ -67,13 +87,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=pcg.__version__,
         description=DESCRIPTION,
         lifespan=lifespan,
-        openapi_url=None if secured else "/openapi.json",
-        docs_url=None if secured else "/docs",
+        openapi_url=OPENAPI_URL,
+        docs_url=None,  # install_docs serves it without a CDN
         redoc_url=None,
     )
     app.state.settings = settings
     install_error_handlers(app)
+    install_disk_full_handlers(app)
+    # The last added is the outermost: HEAD is routed as GET, then the token is checked, then
+    # the body size, all before any route reads the request.
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    if settings.token is not None:
+        app.add_middleware(BearerTokenGuard, token=settings.token)
+    app.add_middleware(HeadAsGet)
 
     guard = [Depends(require_token)] if secured else []
     denied: dict[int | str, dict[str, Any]] = (
@@ -88,8 +114,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router, dependencies=guard, responses={**denied, **invalid})
     app.include_router(views.router, dependencies=guard, responses={**denied, **invalid})
     app.include_router(workers.router, dependencies=guard, responses=denied)
-    if secured:
-        _secured_docs(app, guard)
+    install_docs(app, OPENAPI_URL)
     return app
 
 
@@ -107,7 +132,7 @@ def _executor(settings: Settings) -> Executor:
     return SpawnPool(settings.workers, config, settings.cancel_grace)
 
 
-CERTIFY_SHARE_OF_TIMEOUT = 0.8
+CERTIFY_SHARE_OF_TIMEOUT = TIME_BUDGET_SHARE  # one definition, shared with the CLI
 
 
 def _worker_config(settings: Settings) -> WorkerConfig:
@@ -119,15 +144,3 @@ def _worker_config(settings: Settings) -> WorkerConfig:
         # Certification stops refining in time for the plan to finish within the job's limit.
         time_budget=CERTIFY_SHARE_OF_TIMEOUT * settings.job_timeout,
     )
-
-
-def _secured_docs(app: FastAPI, guard: list[Any]) -> None:
-    """With a token, the OpenAPI document and the docs page need it too (only /healthz is open)."""
-
-    @app.get("/openapi.json", include_in_schema=False, dependencies=guard)
-    def openapi() -> JSONResponse:
-        return JSONResponse(app.openapi())
-
-    @app.get("/docs", include_in_schema=False, dependencies=guard)
-    def docs() -> HTMLResponse:
-        return get_swagger_ui_html(openapi_url="/openapi.json", title=app.title)

@@ -7,7 +7,6 @@ and the planner's :class:`pcg.errors.InvalidRequest` alike), without echoing the
 from __future__ import annotations
 
 import logging
-import re
 from collections.abc import Sequence
 from typing import Any
 
@@ -15,6 +14,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match, Mount
 
 from pcg.errors import InvalidRequest
 from schemas.errors import clean_loc, format_loc, parse_field
@@ -23,7 +23,6 @@ log = logging.getLogger(__name__)
 
 _SOURCES = ("body", "query", "path", "header", "cookie")
 _FASTAPI_BODY_ERROR = "There was an error parsing the body"
-_METHODS = {"GET", "POST", "PUT", "PATCH", "DELETE", "HEAD", "OPTIONS", "TRACE"}
 
 
 def validation_items(errors: Sequence[Any]) -> list[dict[str, Any]]:
@@ -73,20 +72,30 @@ async def _on_http(request: Request, exc: Exception) -> JSONResponse:
     return JSONResponse(status_code=exc.status_code, content={"detail": detail}, headers=headers)
 
 
+_PROBED_METHODS = ("DELETE", "GET", "OPTIONS", "PATCH", "POST", "PUT", "TRACE")
+
+
 def _allowed_methods(request: Request, fallback: str) -> str:
-    """Every method the OpenAPI document lists for the request's path."""
-    path = request.url.path
-    for template, operations in request.app.openapi().get("paths", {}).items():
-        pattern = "".join(
-            "[^/]+" if part.startswith("{") else re.escape(part)
-            for part in re.split(r"(\{[^}]*\})", template)
-        )
-        if re.fullmatch(pattern, path):
-            methods = {m.upper() for m in operations if m.upper() in _METHODS}
-            if "GET" in methods:
-                methods.add("HEAD")
-            return ", ".join(sorted(methods))
-    return fallback
+    """Every method a route of the app answers on the request's path, found by matching the
+    path with each method as the router does: HEAD with GET (:class:`service.api.head.HeadAsGet`),
+    and GET for mounted static files (which answer no other method)."""
+    methods: set[str] = set()
+    for method in _PROBED_METHODS:
+        probe = {
+            "type": "http",
+            "method": method,
+            "path": request.scope["path"],
+            "root_path": request.scope.get("root_path", ""),
+            "headers": [],
+            "query_string": b"",
+        }
+        for route in request.app.router.routes:
+            if route.matches(probe)[0] == Match.FULL:
+                methods.add("GET" if isinstance(route, Mount) else method)
+                break
+    if "GET" in methods:
+        methods.add("HEAD")
+    return ", ".join(sorted(methods)) if methods else fallback
 
 
 async def _on_unexpected(request: Request, exc: Exception) -> JSONResponse:

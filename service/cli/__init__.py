@@ -6,6 +6,7 @@ Exit codes of ``pcg plan``: 0 a gait was found, 3 proven no path, 4 undecided (n
 nor a proof within the budget), 2 invalid request (one line on stderr naming the field and the
 reason), 1 the planner failed (problem too large).
 ``pcg check`` exits 0 only if every design is traversable (or undecided, with --undecided-ok).
+``pcg gc`` deletes old finished jobs of a data dir (0, or 2 for an unusable data dir).
 """
 
 from __future__ import annotations
@@ -14,9 +15,9 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from service.cli import check, plan, serve
+from service.cli import check, gc, plan, serve
 
-COMMANDS = (plan, check, serve)
+COMMANDS = (plan, check, serve, gc)
 
 
 def build_parser() -> argparse.ArgumentParser:

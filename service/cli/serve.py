@@ -32,6 +32,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from service.api.app import create_app
+    from service.datadir import DataDirUnusable, open_data_dir
     from service.settings import Settings
 
     overrides = {
@@ -54,11 +55,17 @@ def cmd_serve(args: argparse.Namespace) -> int:
         return fail(
             EXIT_INVALID, f"invalid setting: {exc.errors()[0]['loc'][0]}: {exc.errors()[0]['msg']}"
         )
+    # Opened here, before uvicorn: a read-only data dir or one in use by another server is one
+    # line and exit 2, not the traceback of a failed application start-up.
+    try:
+        store = open_data_dir(settings.data_dir.resolve())
+    except DataDirUnusable as exc:
+        return fail(EXIT_INVALID, f"pcg serve: {exc}")
     logging.basicConfig(
         level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
     uvicorn.run(
-        create_app(settings),
+        create_app(settings, opened_store=store),
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level.lower(),

@@ -37,10 +37,11 @@ from typing import Any
 from distributed import Client, Event, Future, KilledWorker
 
 from service.atomic import write_bytes_atomic, write_json_atomic
+from service.datadir import discard_job_files
 from service.executors.dask_job import TOPIC, cancel_event_name, job_key, run_job
 from service.executors.local import Event as TaskEvent
 from service.executors.local import Executor, Task, TaskDone, TaskFailed, TaskProgress, WorkerInfo
-from service.executors.worker import ARCHIVE_FILE, PLAN_FILE, WorkerConfig
+from service.executors.worker import ARCHIVE_FILE, PLAN_FILE, WorkerConfig, storage_failure
 
 log = logging.getLogger(__name__)
 
@@ -328,7 +329,8 @@ class DaskExecutor(Executor):
             if out.get("archive") is not None:
                 write_bytes_atomic(job_dir / ARCHIVE_FILE, out["archive"])
         except OSError as exc:
-            return TaskFailed(task.job_id, task.attempt, f"could not store the result: {exc}")
+            discard_job_files(job_dir)  # no plan without its archive, no partial file
+            return TaskFailed(task.job_id, task.attempt, storage_failure(exc))
         summary = {
             "result_status": result["status"],
             "exchanges": result["exchanges"],

@@ -26,6 +26,7 @@ from typing import Any
 
 from schemas.convert import RequestLimits
 from service.atomic import write_json_atomic
+from service.datadir import discard_job_files
 
 log = logging.getLogger(__name__)
 
@@ -110,6 +111,11 @@ def run_task(
         archive_error = write_job_archive(
             job_dir / ARCHIVE_FILE, request, output, result, job_id, attempt, seconds
         )
+    except OSError as exc:
+        # Only the writes raise OSError (planning does no I/O). A job whose files could not be
+        # stored fails, and keeps none of them: no plan without its archive, no partial file.
+        discard_job_files(job_dir)
+        return ("failed", job_id, attempt, storage_failure(exc))
     except Exception as exc:
         return ("failed", job_id, attempt, describe_failure(exc, job_id))
     summary = {
@@ -132,6 +138,11 @@ def load_problem(request_json: str, config: WorkerConfig) -> tuple[dict[str, Any
         options = dataclasses.replace(problem.options, time_budget=config.time_budget)
         problem = dataclasses.replace(problem, options=options)
     return request, problem
+
+
+def storage_failure(exc: OSError) -> str:
+    """The job's error when its files could not be written (e.g. the disk is full)."""
+    return f"could not store the result: {exc.strerror or exc} (errno {exc.errno})"
 
 
 def describe_failure(exc: Exception, job_id: str) -> str:
@@ -171,6 +182,8 @@ def write_job_archive(
     }
     try:
         write_archive(path, request, output, result, metadata)
+    except OSError:
+        raise  # the disk, not the archive: the caller cannot store the job's files
     except MemoryError:
         return "out of memory while writing the archive"
     except Exception as exc:

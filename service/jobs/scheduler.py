@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from schemas.jobs import JobStatus
+from service.datadir import tidy_job_dir
 from service.executors.local import Event, Executor, Task, TaskDone, TaskFailed, TaskProgress
 from service.jobs.store import JobStore
 
@@ -136,11 +137,13 @@ class Scheduler:
                 s.get("archive_error"),
             )
             log.info("job %s succeeded (%s)", event.job_id, s.get("result_status"))
+            self._tidy(event.job_id, keep_results=True)
         elif isinstance(event, TaskFailed) and event.crashed:
             self._crashed(event)
         elif isinstance(event, TaskFailed):
             self._store.fail(event.job_id, event.attempt, event.error)
             log.info("job %s failed: %s", event.job_id, event.error)
+            self._tidy(event.job_id, keep_results=False)
 
     def _crashed(self, event: TaskFailed) -> None:
         job = self._store.get(event.job_id)
@@ -153,6 +156,8 @@ class Scheduler:
             error = f"{event.error}; the worker died {tries}, giving up"
             self._store.fail(event.job_id, event.attempt, error, crashed=True)
             log.warning("job %s failed: %s", event.job_id, error)
+        # A killed worker may have left a plan and half an archive; the next attempt starts clean.
+        self._tidy(event.job_id, keep_results=False)
 
     def _check_deadlines(self) -> None:
         now = time.monotonic()
@@ -162,6 +167,7 @@ class Scheduler:
                 del self._running[job_id]
                 self._store.fail(job_id, run.attempt, TIME_LIMIT_ERROR)
                 log.info("job %s: %s", job_id, TIME_LIMIT_ERROR)
+                self._tidy(job_id, keep_results=False)
 
     def _check_running(self) -> None:
         """Stop the workers of running jobs that are no longer running in the store (canceled)."""
@@ -175,6 +181,12 @@ class Scheduler:
                 self._executor.cancel(job_id)
                 del self._running[job_id]
                 log.info("job %s stopped (%s)", job_id, job.status if job else "gone")
+                self._tidy(job_id, keep_results=False)
+
+    def _tidy(self, job_id: str, keep_results: bool) -> None:
+        """An attempt ended (its worker stopped): no partial file stays in the job's folder, and
+        no result unless the job succeeded (:func:`service.datadir.tidy_job_dir`)."""
+        tidy_job_dir(self.job_dir(job_id), keep_results)
 
     def _reconcile(self) -> None:
         """Requeue jobs marked running that no worker runs (e.g. after a failed tick)."""

@@ -96,14 +96,18 @@ class JobStore:
     treats every ``running`` row as its own.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, exclusive: bool = True) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        self._lockfile = os.open(path.with_name(path.name + ".lock"), os.O_RDWR | os.O_CREAT)
-        try:
-            fcntl.flock(self._lockfile, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(self._lockfile)
-            raise DataDirInUse(f"another pcg server is using {path.parent}") from None
+        # ``exclusive=False`` (``pcg gc`` beside a running server) skips the lock: it only
+        # deletes finished jobs, which the server never touches again.
+        self._lockfile: int | None = None
+        if exclusive:
+            self._lockfile = os.open(path.with_name(path.name + ".lock"), os.O_RDWR | os.O_CREAT)
+            try:
+                fcntl.flock(self._lockfile, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(self._lockfile)
+                raise DataDirInUse(f"another pcg server is using {path.parent}") from None
         # One writer connection and one reader: in WAL mode readers never wait for a commit
         # (and its fsync), so status requests stay fast while workers report progress.
         self._lock = threading.Lock()
@@ -120,7 +124,8 @@ class JobStore:
         with self._lock, self._read_lock:
             self._reader.close()
             self._db.close()
-        os.close(self._lockfile)  # releases the flock
+        if self._lockfile is not None:
+            os.close(self._lockfile)  # releases the flock
 
     @contextmanager
     def _tx(self, durable: bool = False) -> Iterator[sqlite3.Connection]:
@@ -302,6 +307,28 @@ class JobStore:
                 "UPDATE jobs SET status = 'queued', started_at = NULL, stage = 'queued',"
                 " fraction = 0 WHERE id = ? AND attempts = ? AND status = 'running'",
                 (job_id, attempt),
+            )
+            return cur.rowcount == 1
+
+    # --- retention (service.jobs.retention) -----------------------------------------------
+
+    def finished_jobs(self) -> list[tuple[str, float]]:
+        """(id, finished_at) of every succeeded, failed or canceled job, oldest finish first."""
+        rows = self._read(
+            "SELECT id, COALESCE(finished_at, created_at) AS t FROM jobs"
+            " WHERE status IN ('succeeded', 'failed', 'canceled') ORDER BY t, seq"
+        )
+        return [(str(i), float(str(t))) for i, t in rows]
+
+    def job_ids(self) -> set[str]:
+        return {str(i) for (i,) in self._read("SELECT id FROM jobs")}
+
+    def delete_finished(self, job_id: str) -> bool:
+        """Delete a finished job's row (never a queued or running one); whether it was deleted."""
+        with self._tx(durable=True) as db:
+            cur = db.execute(
+                "DELETE FROM jobs WHERE id = ? AND status IN ('succeeded', 'failed', 'canceled')",
+                (job_id,),
             )
             return cur.rowcount == 1
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import functools
 import http.server
 import re
-import subprocess
 import threading
 import xml.etree.ElementTree as ET
 from collections.abc import Iterator
@@ -13,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from chromium import chromium_dom
 
 from pcg.pipeline import plan
 from schemas.convert import output_to_result, request_to_input
@@ -22,7 +22,6 @@ from service.archive.svg import render_plan_svg
 from service.archive.view import render_view_html
 
 SVG_NS = "{http://www.w3.org/2000/svg}"
-CHROMIUM = "/usr/bin/chromium"
 
 
 @pytest.fixture(scope="module")
@@ -94,30 +93,6 @@ def test_view_html_escapes_and_embeds_the_result(straight: tuple[dict, dict]) ->
     assert "http://" not in page.replace("http://www.w3.org", "")  # no CDN, self-contained
 
 
-def _chromium_dom(url: str, tmp_path: Path) -> str:
-    if not Path(CHROMIUM).exists():
-        pytest.skip("headless Chromium is not installed")
-    profile = tmp_path / "chromium-profile"
-    cmd = [
-        CHROMIUM,
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        f"--user-data-dir={profile}",
-        "--virtual-time-budget=5000",
-        "--dump-dom",
-        url,
-    ]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, check=False)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return proc.stdout
-
-
 def _check_dom(dom: str, result: dict, step: int) -> None:
     rows = re.findall(r'<tr data-step="(\d+)"[^>]*>', dom)
     assert rows == [str(k) for k in range(len(result["steps"]))]  # JS built the table
@@ -135,7 +110,7 @@ def test_view_page_runs_in_headless_chromium(straight: tuple[dict, dict], tmp_pa
     page = tmp_path / "view.html"
     page.write_text(render_view_html("job-1", result, svg=render_plan_svg(request, result)))
     step = 3
-    dom = _chromium_dom(f"{page.as_uri()}?step={step}", tmp_path)
+    dom = chromium_dom(f"{page.as_uri()}?step={step}", tmp_path)
     _check_dom(dom, result, step)
 
 
@@ -169,6 +144,6 @@ def test_served_view_inlines_plan_svg(
     (site / "view.html").write_text(render_view_html("job-2", result))
     (site / "plan.svg").write_text(render_plan_svg(request, result))
     step = len(result["steps"]) - 1
-    dom = _chromium_dom(f"{base}/view.html#step={step}", tmp_path)
+    dom = chromium_dom(f"{base}/view.html#step={step}", tmp_path)
     assert 'data-inlined="true"' in dom
     _check_dom(dom, result, step)

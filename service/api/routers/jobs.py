@@ -15,7 +15,7 @@ from datetime import UTC, datetime
 from typing import Annotated, Any, Literal, cast
 from uuid import UUID
 
-from fastapi import APIRouter, Header, HTTPException, Query, Response
+from fastapi import APIRouter, Depends, Header, HTTPException, Query, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse
 
@@ -25,7 +25,7 @@ from schemas.http import ErrorResponse, ValidationErrorResponse
 from schemas.jobs import Job, JobLinks, JobList, JobResult, JobStatus, Progress
 from schemas.request import PlanRequest
 from schemas.result import PlanResult
-from service.api.deps import SchedulerDep, SettingsDep, StoreDep
+from service.api.deps import SchedulerDep, SettingsDep, StoreDep, require_json_body
 from service.executors.worker import ARCHIVE_FILE, PLAN_FILE
 from service.jobs.store import IdempotencyConflict, JobRecord, QueueFull
 
@@ -56,12 +56,14 @@ IdempotencyKey = Annotated[
     status_code=202,
     summary="Submit a plan request",
     response_description="The job, queued; its URL is in the Location header.",
+    dependencies=[Depends(require_json_body)],
     responses={
         202: {
             "headers": {"Location": {"description": "/v1/jobs/{id}", "schema": {"type": "string"}}}
         },
         400: {"model": ErrorResponse, "description": "Unreadable body (not UTF-8 text)."},
         413: {"model": ErrorResponse, "description": "Body over the size limit."},
+        415: {"model": ErrorResponse, "description": "The body is not sent as application/json."},
         **_INVALID,
         429: {
             "model": ErrorResponse,
@@ -238,6 +240,9 @@ def _time(seconds: float) -> datetime:
     return datetime.fromtimestamp(seconds, tz=UTC)
 
 
+SQLITE_MAX_INTEGER = 2**63 - 1
+
+
 def _encode_cursor(seq: int) -> str:
     return base64.urlsafe_b64encode(f"seq:{seq}".encode()).decode().rstrip("=")
 
@@ -246,9 +251,12 @@ def _decode_cursor(cursor: str) -> int:
     try:
         text = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
         kind, _, value = text.partition(":")
-        if kind != "seq" or not value.isdigit():
+        if kind != "seq" or not (value.isascii() and value.isdigit()):
             raise ValueError(text)
-        return int(value)
+        seq = int(value)
+        if seq > SQLITE_MAX_INTEGER:  # SQLite would raise OverflowError: a 500
+            raise ValueError(text)
+        return seq
     except (ValueError, binascii.Error, UnicodeDecodeError):
         raise RequestValidationError(
             [_error(("query", "cursor"), "not a cursor returned by this service")]

@@ -1,0 +1,129 @@
+"""The data directory on disk: free space, full disks, opening it, and no half-written files.
+
+A full disk must never turn into a 500 or a job that claims success: the service refuses new
+jobs below ``min_free_bytes`` (507), turns ENOSPC and SQLite's "database or disk is full" into
+:class:`DiskFull` answers, and removes what an interrupted write left behind. Temporary files
+are those of :func:`service.atomic.atomic_file`: ``.NAME.PID.THREAD.tmp`` beside their target.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import shutil
+import sqlite3
+from dataclasses import dataclass
+from pathlib import Path
+
+from service.jobs.store import DataDirInUse, JobStore
+
+DB_FILE = "jobs.sqlite3"
+JOBS_DIR = "jobs"
+PARTIAL_SUFFIX = ".tmp"
+_FULL_ERRNOS = {errno.ENOSPC, errno.EDQUOT}
+_SQLITE_FULL = "database or disk is full"
+
+
+class DiskFull(OSError):
+    """A write failed for lack of space in the data directory (answered 507)."""
+
+
+class DataDirUnusable(Exception):
+    """The data directory cannot be opened: read-only, not a directory, or in use."""
+
+
+@dataclass(frozen=True)
+class Space:
+    """Free bytes of the data directory (the smaller of its own and its jobs folder's
+    filesystems, which may be different mounts) against the configured floor."""
+
+    free_bytes: int
+    min_free_bytes: int
+
+    @property
+    def low(self) -> bool:
+        return self.free_bytes < self.min_free_bytes
+
+    def reason(self, data_dir: Path) -> str:
+        return (
+            f"low disk space in {data_dir}: {self.free_bytes} bytes free, "
+            f"{self.min_free_bytes} needed (min_free_bytes)"
+        )
+
+
+def free_space(data_dir: Path, min_free_bytes: int) -> Space:
+    """Bytes an unprivileged process may still write under ``data_dir`` (statvfs)."""
+    free = []
+    for path in (data_dir, data_dir / JOBS_DIR):
+        with contextlib.suppress(OSError):  # the jobs folder may not exist yet
+            stat = os.statvfs(path)
+            free.append(stat.f_bavail * stat.f_frsize)
+    return Space(min(free) if free else 0, min_free_bytes)
+
+
+def is_disk_full(exc: BaseException) -> bool:
+    """Whether ``exc`` says the disk (or the user's quota) is full."""
+    if isinstance(exc, OSError) and exc.errno in _FULL_ERRNOS:
+        return True
+    if isinstance(exc, sqlite3.OperationalError | sqlite3.DatabaseError):
+        code = getattr(exc, "sqlite_errorcode", None)
+        return code == sqlite3.SQLITE_FULL or _SQLITE_FULL in str(exc)
+    return isinstance(exc, DiskFull)
+
+
+def open_data_dir(data_dir: Path) -> JobStore:
+    """Create the data directory's layout and open (and lock) its job store.
+
+    Raises :class:`DataDirUnusable` with a one-line reason instead of the OS's or SQLite's
+    traceback: a read-only directory, a file in its place, or another server using it.
+    """
+    try:
+        (data_dir / JOBS_DIR).mkdir(parents=True, exist_ok=True)
+        store = JobStore(data_dir / DB_FILE)
+    except DataDirInUse:
+        raise DataDirUnusable(
+            f"data dir {data_dir}: another pcg server is using it (its lock file "
+            f"{DB_FILE}.lock is held)"
+        ) from None
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise DataDirUnusable(f"data dir {data_dir}: {reason.lower()}") from None
+    except sqlite3.Error as exc:
+        raise DataDirUnusable(f"data dir {data_dir}: cannot open {DB_FILE}: {exc}") from None
+    return store
+
+
+def remove_partial_files(directory: Path) -> list[Path]:
+    """Delete the temporary files of interrupted atomic writes in ``directory``."""
+    removed = []
+    with contextlib.suppress(FileNotFoundError, NotADirectoryError):
+        for path in directory.iterdir():
+            if path.name.endswith(PARTIAL_SUFFIX) and path.is_file():
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+                    removed.append(path)
+    return removed
+
+
+def discard_job_files(job_dir: Path) -> None:
+    """Remove a job's folder with everything in it (a failed or canceled job keeps no files)."""
+    shutil.rmtree(job_dir, ignore_errors=True)
+
+
+def tidy_job_dir(job_dir: Path, keep_results: bool) -> None:
+    """After an attempt ends: drop partial files, and the results too unless they stand."""
+    if keep_results:
+        remove_partial_files(job_dir)
+    else:
+        discard_job_files(job_dir)
+
+
+def folder_bytes(directory: Path) -> int:
+    """Bytes of the regular files under ``directory`` (0 if it does not exist)."""
+    total = 0
+    for root, _, files in os.walk(directory):
+        for name in files:
+            with contextlib.suppress(OSError):
+                total += os.lstat(os.path.join(root, name)).st_size
+    return total

@@ -1,0 +1,230 @@
+"""The HTTP API against a hostile user (issue 12): query values that overflow, HEAD on every GET
+endpoint and truthful ``Allow`` headers, the token checked before the body is read, 415 for a
+body that is not declared JSON, and the docs page rendered with no network beyond 127.0.0.1.
+
+Two servers for the whole module (one open, one with a token), one worker each.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from chromium import chromium_dom
+from conftest import Server, quick_request
+
+pytestmark = pytest.mark.timeout(120)
+
+TOKEN = "s3cret-token"
+SQLITE_MAX_INTEGER = 2**63 - 1
+_json = {"Content-Type": "application/json"}
+
+
+def _start(root: Path, wait_for_worker: bool = True, **settings: Any) -> Server:
+    server = Server(root / "data", root / "server.log", workers=1, **settings)
+    return server.start(ready=None if wait_for_worker else lambda health: True)
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    srv = _start(tmp_path_factory.mktemp("open"))
+    try:
+        yield srv
+    finally:
+        srv.stop()
+        srv.client.close()
+
+
+@pytest.fixture(scope="module")
+def secured(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    # Plans nothing: it need not wait for its worker.
+    srv = _start(tmp_path_factory.mktemp("secured"), wait_for_worker=False, api_token=TOKEN)
+    try:
+        yield srv
+    finally:
+        srv.stop()
+        srv.client.close()
+
+
+@pytest.fixture(scope="module")
+def job_id(server: Server) -> str:
+    """A succeeded job, so that every GET endpoint of a job has something to answer."""
+    job = server.submit(quick_request())
+    assert server.wait(job["id"], timeout=60)["status"] == "succeeded"
+    return str(job["id"])
+
+
+def _cursor(text: str) -> str:
+    return base64.urlsafe_b64encode(text.encode()).decode().rstrip("=")
+
+
+def _fields(resp: httpx.Response) -> list[str]:
+    return [item["field"] for item in resp.json()["detail"]]
+
+
+# --- 1. query and path values ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "params, field",
+    [
+        ({"cursor": _cursor("seq:99999999999999999999999")}, "cursor"),  # the reported 500
+        ({"cursor": _cursor(f"seq:{SQLITE_MAX_INTEGER + 1}")}, "cursor"),
+        ({"cursor": _cursor("seq:-1")}, "cursor"),
+        ({"cursor": _cursor("seq:\u00b2")}, "cursor"),  # a Unicode digit
+        ({"cursor": "%%%"}, "cursor"),
+        ({"cursor": "x" * 65}, "cursor"),
+        ({"limit": str(10**30)}, "limit"),
+        ({"limit": "-1"}, "limit"),
+        ({"limit": "1e3"}, "limit"),
+        ({"status": "lost"}, "status"),
+    ],
+)
+def test_hostile_list_parameters_get_422_naming_them(
+    server: Server, params: dict[str, str], field: str
+) -> None:
+    resp = server.client.get("/v1/jobs", params=params)
+    assert resp.status_code == 422, resp.text
+    assert _fields(resp) == [field]
+
+
+def test_the_largest_cursor_is_served(server: Server) -> None:
+    resp = server.client.get("/v1/jobs", params={"cursor": _cursor(f"seq:{SQLITE_MAX_INTEGER}")})
+    assert resp.status_code == 200, resp.text
+
+
+@pytest.mark.parametrize(
+    "path", ["/v1/jobs/1", "/v1/jobs/" + "9" * 500, "/v1/jobs/..%2F..%2Fetc/plan", "/v1/jobs/%00"]
+)
+def test_hostile_job_ids_get_4xx(server: Server, path: str) -> None:
+    resp = server.client.get(path)
+    assert resp.status_code in (404, 422), resp.text
+    if resp.status_code == 422:
+        assert _fields(resp) == ["job_id"]
+
+
+# --- 2. HEAD and Allow ----------------------------------------------------------------------------
+
+
+def _get_paths(server: Server, job_id: str) -> list[str]:
+    """Every GET path of the OpenAPI document (job ids filled in), plus the docs and assets."""
+    document = server.client.get("/openapi.json").json()
+    paths = [p.replace("{job_id}", job_id) for p, ops in document["paths"].items() if "get" in ops]
+    assets = re.findall(r"""(?:src|href)=["']?(/[^"' >]+)""", server.client.get("/docs").text)
+    return [*paths, "/openapi.json", "/docs", *assets]
+
+
+def test_head_answers_as_get_without_a_body_on_every_get_endpoint(
+    server: Server, job_id: str
+) -> None:
+    paths = _get_paths(server, job_id)
+    assert len(paths) >= 10, paths
+    for path in [*paths, f"/v1/jobs/{'0' * 8}-0000-4000-8000-{'0' * 12}"]:
+        get = server.client.get(path)
+        head = server.client.head(path)
+        assert head.status_code == get.status_code, (path, head.status_code, get.status_code)
+        assert head.content == b"", path
+        assert head.headers.get("content-type") == get.headers.get("content-type"), path
+        assert head.headers.get("content-length") == str(len(get.content)), path
+    health = server.client.head("/healthz")
+    assert health.status_code == 200 and "allow" not in health.headers
+
+
+def test_allow_lists_exactly_the_methods_that_work(server: Server, job_id: str) -> None:
+    document = server.client.get("/openapi.json").json()
+    paths = {
+        p.replace("{job_id}", job_id): {m.upper() for m in ops}
+        for p, ops in document["paths"].items()
+    }
+    paths |= {"/docs": {"GET"}, "/openapi.json": {"GET"}}
+    for path, declared in paths.items():
+        resp = server.client.request("PATCH", path)
+        assert resp.status_code == 405, (path, resp.text)
+        allowed = {m.strip() for m in resp.headers["allow"].split(",")}
+        assert allowed == declared | ({"HEAD"} if "GET" in declared else set()), path
+        for method in allowed:
+            kwargs: dict[str, Any] = {"json": {}} if method == "POST" else {}
+            answer = server.client.request(method, path, **kwargs)
+            assert answer.status_code != 405, (method, path)
+    cancel = server.client.head(f"/v1/jobs/{job_id}/cancel")  # POST only: HEAD is not allowed
+    assert cancel.status_code == 405 and cancel.headers["allow"] == "POST"
+
+
+# --- 7. authentication first; 415 ----------------------------------------------------------------
+
+
+def test_the_token_is_checked_before_the_body_or_the_query(secured: Server) -> None:
+    anonymous = httpx.Client(base_url=secured.url, timeout=10.0)
+    try:
+        attempts: list[tuple[str, str, dict[str, Any]]] = [
+            ("POST", "/v1/jobs", {"content": b'{"tunnel": ', "headers": _json}),
+            ("POST", "/v1/jobs", {"content": b"walls", "headers": {"Content-Type": "text/plain"}}),
+            ("POST", "/v1/jobs", {"content": b"\xff\xfe", "headers": _json}),
+            ("GET", "/v1/jobs", {"params": {"cursor": _cursor("seq:99999999999999999999999")}}),
+            ("GET", "/v1/jobs", {"params": {"limit": "many"}}),
+            ("GET", "/v1/jobs/not-a-uuid", {}),
+            ("POST", "/v1/jobs/not-a-uuid/cancel", {}),
+            ("HEAD", "/v1/workers", {}),
+            ("GET", "/openapi.json", {}),
+            ("GET", "/docs", {}),
+            ("PATCH", "/v1/jobs", {}),
+        ]
+        for method, path, kwargs in attempts:
+            resp = anonymous.request(method, path, **kwargs)
+            assert resp.status_code == 401, (method, path, resp.status_code, resp.text)
+            assert resp.headers["www-authenticate"] == "Bearer"
+            if method != "HEAD":
+                assert resp.json() == {"detail": "missing or invalid bearer token"}
+        assert anonymous.head("/healthz").status_code == 200
+    finally:
+        anonymous.close()
+    # With the token the same malformed body is a 422 naming the body.
+    resp = secured.client.post("/v1/jobs", content=b'{"tunnel": ', headers=_json)
+    assert resp.status_code == 422 and _fields(resp) == ["body"]
+
+
+@pytest.mark.parametrize(
+    "content_type, named",
+    [
+        ("text/plain", "'text/plain'"),
+        ("application/x-www-form-urlencoded", "'application/x-www-form-urlencoded'"),  # curl -d
+        ("application/xml; charset=utf-8", "'application/xml; charset=utf-8'"),
+        (None, "no Content-Type"),
+    ],
+)
+def test_a_body_not_declared_json_gets_415(
+    server: Server, content_type: str | None, named: str
+) -> None:
+    body = json.dumps(quick_request()).encode()
+    headers = {"Content-Type": content_type} if content_type else {}
+    resp = server.client.post("/v1/jobs", content=body, headers=headers)  # raw bytes: no type
+    assert resp.status_code == 415, resp.text
+    detail = resp.json()["detail"]
+    assert named in detail and "application/json" in detail, detail
+
+
+def test_json_with_a_charset_is_accepted(server: Server) -> None:
+    resp = server.client.post(
+        "/v1/jobs",
+        content=json.dumps(quick_request()).encode(),
+        headers={"Content-Type": "application/json; charset=utf-8"},
+    )
+    assert resp.status_code == 202, resp.text
+
+
+# --- 8. the docs page works offline --------------------------------------------------------------
+
+
+def test_docs_page_renders_the_operations_offline(server: Server, tmp_path: Path) -> None:
+    page = server.client.get("/docs")
+    assert page.status_code == 200
+    assert not re.search(r"https?://", page.text), "the docs page loads something off this host"
+    dom = chromium_dom(f"{server.url}/docs", tmp_path, budget_ms=8000)
+    operations = set(re.findall(r'class="opblock-summary-path"[^>]*data-path="([^"]+)"', dom))
+    assert {"/v1/jobs", "/v1/jobs/{job_id}", "/healthz"} <= operations, dom[-3000:]
