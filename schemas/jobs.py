@@ -31,6 +31,34 @@ class Progress(BaseModel):
     fraction: float = Field(ge=0.0, le=1.0)
 
 
+class AttemptOutcome(StrEnum):
+    """How one attempt at a job ended."""
+
+    succeeded = "succeeded"
+    failed = "failed"  # the planner raised (bad input found late, solver failure, ...)
+    crashed = "crashed"  # the worker process died (or the cluster's workers kept dying)
+    lost = "lost"  # a Dask worker was lost; the cluster ran the attempt again on another one
+    canceled = "canceled"
+    timed_out = "timed_out"  # stopped at the job's time limit
+    requeued = "requeued"  # the server stopped or restarted while it ran: it runs again
+
+
+class Attempt(BaseModel):
+    """One run of a job on one worker; ``outcome`` is null while it runs."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    attempt: int = Field(ge=1, description="The job's attempt number (as in the archive).")
+    worker: str | None = Field(
+        description="pid@host of a local worker, or the Dask worker's address; null until known.",
+        examples=["4242@planner-1", "tcp://10.0.0.7:40123"],
+    )
+    started_at: datetime
+    finished_at: datetime | None
+    outcome: AttemptOutcome | None
+    error: str | None = Field(description="Why it did not succeed.")
+
+
 class JobResult(BaseModel):
     """Summary of a succeeded job; the whole plan is at ``/v1/jobs/{id}/plan``."""
 
@@ -64,6 +92,11 @@ class Job(BaseModel):
     result: JobResult | None
     attempts: int = Field(ge=0, description="How many times a worker started this job.")
     links: JobLinks
+    attempt_log: list[Attempt] = Field(
+        default_factory=list,
+        description="Every run of the job, oldest first: worker, times, outcome, error. A rerun "
+        "on the cluster after a lost worker is a second entry with the same attempt number.",
+    )
 
 
 class JobList(BaseModel):

@@ -40,8 +40,22 @@ from service.atomic import write_bytes_atomic, write_json_atomic
 from service.datadir import discard_job_files
 from service.executors.dask_job import TOPIC, cancel_event_name, job_key, run_job
 from service.executors.local import Event as TaskEvent
-from service.executors.local import Executor, Task, TaskDone, TaskFailed, TaskProgress, WorkerInfo
-from service.executors.worker import ARCHIVE_FILE, PLAN_FILE, WorkerConfig, storage_failure
+from service.executors.local import (
+    Executor,
+    Task,
+    TaskDone,
+    TaskFailed,
+    TaskProgress,
+    TaskStarted,
+    WorkerInfo,
+)
+from service.executors.worker import (
+    ARCHIVE_FILE,
+    PLAN_FILE,
+    WorkerConfig,
+    planning_mode,
+    storage_failure,
+)
 
 log = logging.getLogger(__name__)
 
@@ -274,7 +288,7 @@ class DaskExecutor(Executor):
         if run is None or run.key != key:
             return
         if msg.get("kind") == "start":
-            if run.worker is not None and run.worker != msg.get("worker"):
+            if run.worker is not None:
                 log.warning(
                     "job %s attempt %d: worker %s was lost; the cluster runs it again on %s",
                     job_id,
@@ -283,6 +297,7 @@ class DaskExecutor(Executor):
                     msg.get("worker"),
                 )
             run.worker = str(msg.get("worker"))
+            events.append(TaskStarted(job_id, attempt, run.worker))
             self._publish()
         elif msg.get("kind") == "progress":
             events.append(
@@ -336,6 +351,8 @@ class DaskExecutor(Executor):
             "exchanges": result["exchanges"],
             "archive_error": out.get("archive_error"),
             "seconds": out.get("seconds"),
+            "planning_seconds": out.get("planning_seconds"),
+            "mode": planning_mode(result),
         }
         return TaskDone(task.job_id, task.attempt, summary)
 

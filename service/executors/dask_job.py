@@ -65,7 +65,8 @@ def run_job(job_id: str, attempt: int, request_json: str, config: WorkerConfig) 
     """Plan one request on this worker; returns ``{"kind": "done" | "failed" | "canceled"}``.
 
     ``done`` carries ``result`` (the plan result JSON), ``archive`` (the MCAP bytes, or None
-    with ``archive_error`` saying why) and ``seconds``; ``failed`` carries ``error``.
+    with ``archive_error`` saying why), ``seconds`` and ``planning_seconds`` (without the
+    archive); ``failed`` carries ``error``.
     """
     from pcg.pipeline import plan
     from schemas.convert import output_to_result
@@ -101,10 +102,9 @@ def run_job(job_id: str, attempt: int, request_json: str, config: WorkerConfig) 
                 mapper = _fanout(client, watch)
             output = plan(problem, progress, mapper)
         result = output_to_result(output).model_dump(mode="json")
+        planned = time.monotonic() - started
         emit("progress", stage="archive", fraction=1.0)
-        archive, archive_error = _archive_bytes(
-            request, output, result, job_id, attempt, time.monotonic() - started
-        )
+        archive, archive_error = _archive_bytes(request, output, result, job_id, attempt, planned)
     except Cancelled:
         return {"kind": "canceled"}
     except KilledWorker as exc:
@@ -119,6 +119,7 @@ def run_job(job_id: str, attempt: int, request_json: str, config: WorkerConfig) 
         "archive": archive,
         "archive_error": archive_error,
         "seconds": round(time.monotonic() - started, 3),
+        "planning_seconds": round(planned, 3),
     }
 
 

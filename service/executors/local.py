@@ -17,6 +17,7 @@ import logging
 import multiprocessing
 import os
 import signal
+import socket
 import threading
 import time
 from abc import ABC, abstractmethod
@@ -38,6 +39,16 @@ class Task:
     attempt: int
     request: str
     job_dir: str
+
+
+@dataclass(frozen=True)
+class TaskStarted:
+    """The task runs on ``worker`` (pid@host, or a Dask worker's address). On a cluster a
+    second one for the same attempt means the cluster runs it again (its worker was lost)."""
+
+    job_id: str
+    attempt: int
+    worker: str
 
 
 @dataclass(frozen=True)
@@ -67,7 +78,7 @@ class TaskFailed:
     crashed: bool = False
 
 
-Event = TaskProgress | TaskDone | TaskFailed
+Event = TaskStarted | TaskProgress | TaskDone | TaskFailed
 
 
 @dataclass(frozen=True)
@@ -114,6 +125,10 @@ class Executor(ABC):
     def shutdown(self, timeout: float) -> list[Task]:
         """Stop every worker within about ``timeout`` seconds; returns the interrupted tasks."""
 
+    def restarts(self) -> int:
+        """Workers replaced since :meth:`start` (died, or stopped to end a task) (thread-safe)."""
+        return 0
+
 
 @dataclass
 class _Slot:
@@ -137,6 +152,9 @@ class SpawnPool(Executor):
         self._info_lock = threading.Lock()
         self._info: list[WorkerInfo] = []
         self._closed = False
+        self._started: list[Event] = []  # TaskStarted of the tasks submitted since the last poll
+        self._spawned = 0
+        self._host = socket.gethostname()
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
@@ -160,6 +178,8 @@ class SpawnPool(Executor):
         child_conn.close()
         slot.process, slot.conn, slot.task, slot.ready = process, parent_conn, None, False
         slot.started_at = time.time()
+        with self._info_lock:
+            self._spawned += 1
         log.info("started worker pid %s", process.pid)
 
     def _stop_process(self, slot: _Slot, grace: float) -> None:
@@ -215,6 +235,8 @@ class SpawnPool(Executor):
         for slot in self._slots:
             if _idle(slot) and slot.conn is not None:
                 slot.task = task
+                pid = slot.process.pid if slot.process else None
+                self._started.append(TaskStarted(task.job_id, task.attempt, f"{pid}@{self._host}"))
                 try:
                     slot.conn.send(("run", task.job_id, task.attempt, task.request, task.job_dir))
                 except OSError as exc:
@@ -250,6 +272,10 @@ class SpawnPool(Executor):
         with self._info_lock:
             return list(self._info)
 
+    def restarts(self) -> int:
+        with self._info_lock:
+            return max(0, self._spawned - len(self._slots))
+
     def _publish(self) -> None:
         info = [
             WorkerInfo(
@@ -271,14 +297,14 @@ class SpawnPool(Executor):
         for slot in self._slots:
             if slot.process is not None and slot.conn is not None:
                 waitables += [slot.conn, slot.process.sentinel]
-        ready = set(wait(waitables, timeout))
+        ready = set(wait(waitables, 0.0 if self._started else timeout))
         if self._wake_r in ready:
             try:
                 while os.read(self._wake_r, 4096):
                     pass
             except BlockingIOError:
                 pass
-        events: list[Event] = []
+        events, self._started = self._started, []
         for slot in self._slots:
             if slot.process is None or slot.conn is None:
                 continue

@@ -123,8 +123,15 @@ def run_task(
         "exchanges": result["exchanges"],
         "archive_error": archive_error,
         "seconds": round(time.monotonic() - started, 3),
+        "planning_seconds": round(seconds, 3),
+        "mode": planning_mode(result),
     }
     return ("done", job_id, attempt, summary)
+
+
+def planning_mode(result: dict[str, Any]) -> str:
+    """``automatic`` (``cubes_per_cell: "auto"``) or ``literal`` (the paper's p), for metrics."""
+    return "automatic" if result.get("stats", {}).get("mode") == "auto" else "literal"
 
 
 def load_problem(request_json: str, config: WorkerConfig) -> tuple[dict[str, Any], Any]:

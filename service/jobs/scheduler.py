@@ -14,9 +14,17 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from schemas.jobs import JobStatus
+from schemas.jobs import AttemptOutcome, JobStatus
 from service.datadir import tidy_job_dir
-from service.executors.local import Event, Executor, Task, TaskDone, TaskFailed, TaskProgress
+from service.executors.local import (
+    Event,
+    Executor,
+    Task,
+    TaskDone,
+    TaskFailed,
+    TaskProgress,
+    TaskStarted,
+)
 from service.jobs.store import JobStore
 
 log = logging.getLogger(__name__)
@@ -126,6 +134,15 @@ class Scheduler:
         if isinstance(event, TaskProgress):
             self._store.set_progress(event.job_id, event.attempt, event.stage, event.fraction)
             return
+        if isinstance(event, TaskStarted):
+            if self._store.attempt_started(event.job_id, event.attempt, event.worker):
+                log.warning(
+                    "job %s attempt %d runs again on %s (its worker was lost)",
+                    event.job_id,
+                    event.attempt,
+                    event.worker,
+                )
+            return
         del self._running[event.job_id]
         if isinstance(event, TaskDone):
             s = event.summary
@@ -135,6 +152,8 @@ class Scheduler:
                 str(s["result_status"]),
                 None if s.get("exchanges") is None else int(s["exchanges"]),
                 s.get("archive_error"),
+                mode=s.get("mode"),
+                planning_seconds=s.get("planning_seconds"),
             )
             log.info("job %s succeeded (%s)", event.job_id, s.get("result_status"))
             self._tidy(event.job_id, keep_results=True)
@@ -165,7 +184,9 @@ class Scheduler:
             if now >= run.deadline:
                 self._executor.cancel(job_id)
                 del self._running[job_id]
-                self._store.fail(job_id, run.attempt, TIME_LIMIT_ERROR)
+                self._store.fail(
+                    job_id, run.attempt, TIME_LIMIT_ERROR, outcome=AttemptOutcome.timed_out
+                )
                 log.info("job %s: %s", job_id, TIME_LIMIT_ERROR)
                 self._tidy(job_id, keep_results=False)
 
@@ -180,6 +201,10 @@ class Scheduler:
             if job is None or job.status != JobStatus.running or job.attempts != run.attempt:
                 self._executor.cancel(job_id)
                 del self._running[job_id]
+                # The store closes the attempt when it cancels the job; whatever else ended it
+                # (another writer of the jobs table), its run ends here.
+                error = job.error if job else "the job was deleted"
+                self._store.end_attempt(job_id, run.attempt, AttemptOutcome.canceled, error)
                 log.info("job %s stopped (%s)", job_id, job.status if job else "gone")
                 self._tidy(job_id, keep_results=False)
 
@@ -195,13 +220,14 @@ class Scheduler:
             return
         self._last_reconcile = now
         for job_id, attempt in self._store.running():
-            if job_id not in self._running and self._store.requeue(job_id, attempt):
+            orphan = "no worker ran it (the scheduler lost track of it); requeued"
+            if job_id not in self._running and self._store.requeue(job_id, attempt, orphan):
                 log.warning("job %s was marked running without a worker; requeued", job_id)
 
     def _shutdown(self) -> None:
         interrupted = self._executor.shutdown(self._shutdown_timeout)
         for task in interrupted:
-            self._store.requeue(task.job_id, task.attempt)
+            self._store.requeue(task.job_id, task.attempt, "the server shut down while it ran")
         if interrupted:
             log.info("requeued %d running job(s) for the next start", len(interrupted))
         self._running.clear()

@@ -6,6 +6,11 @@ goes back to ``queued``. Every update made on behalf of a worker names the attem
 so a late message from a stopped attempt cannot overwrite a newer state.
 
 One connection guarded by a lock serves every thread; each statement is a short transaction.
+
+Attempts: every run of a job on a worker is a row of ``attempts`` (worker, times, outcome,
+error), opened when the scheduler claims the job and closed in the same transaction as the job's
+change of state. Its ``job_id`` references ``jobs (id) ON DELETE CASCADE`` (foreign keys are on
+for the writer connection), so deleting a job's row deletes its attempts.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from schemas.jobs import JobStatus
+from schemas.jobs import AttemptOutcome, JobStatus
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
@@ -52,6 +57,82 @@ _COLUMNS = (
     "archive_error"
 )
 
+# Design margins (``/v1/margins``): a margin's probes are ordinary jobs of the jobs table; the
+# probe rows say which value each job plans, so a restarted server resumes from them.
+_MARGIN_SCHEMA = """
+CREATE TABLE IF NOT EXISTS margins (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    id TEXT NOT NULL UNIQUE,
+    status TEXT NOT NULL,
+    request TEXT NOT NULL,
+    low REAL NOT NULL,
+    high REAL NOT NULL,
+    precision REAL NOT NULL,
+    levels INTEGER NOT NULL,
+    parallel INTEGER NOT NULL,
+    created_at REAL NOT NULL,
+    started_at REAL,
+    finished_at REAL,
+    error TEXT,
+    report TEXT
+);
+CREATE INDEX IF NOT EXISTS margins_by_status ON margins (status, seq);
+CREATE TABLE IF NOT EXISTS margin_probes (
+    margin_id TEXT NOT NULL,
+    value REAL NOT NULL,
+    round INTEGER NOT NULL,
+    job_id TEXT,
+    refused TEXT,
+    PRIMARY KEY (margin_id, value)
+);
+"""
+
+_MARGIN_COLUMNS = (
+    "seq, id, status, request, low, high, precision, levels, parallel, created_at, started_at, "
+    "finished_at, error, report"
+)
+
+# One row per run of a job on a worker; outcome is NULL while it runs. A Dask rerun of the same
+# attempt after a lost worker is a new row with the same attempt number.
+_ATTEMPT_SCHEMA = """
+CREATE TABLE IF NOT EXISTS attempts (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT,
+    job_id TEXT NOT NULL REFERENCES jobs (id) ON DELETE CASCADE,
+    attempt INTEGER NOT NULL,
+    worker TEXT,
+    started_at REAL NOT NULL,
+    finished_at REAL,
+    outcome TEXT,
+    error TEXT,
+    mode TEXT,
+    planning_seconds REAL
+);
+CREATE INDEX IF NOT EXISTS attempts_by_job ON attempts (job_id, seq);
+CREATE INDEX IF NOT EXISTS attempts_by_outcome ON attempts (outcome);
+"""
+
+
+@dataclass(frozen=True)
+class AttemptRecord:
+    """One row of the attempts table; times are Unix seconds."""
+
+    job_id: str
+    attempt: int
+    worker: str | None
+    started_at: float
+    finished_at: float | None
+    outcome: AttemptOutcome | None
+    error: str | None
+
+
+@dataclass(frozen=True)
+class PlanningTimes:
+    """Planning seconds of the succeeded attempts of one mode, as a cumulative histogram."""
+
+    buckets: list[tuple[float, int]]  # (upper bound, attempts that took at most that)
+    count: int
+    total: float
+
 
 @dataclass(frozen=True)
 class JobRecord:
@@ -74,6 +155,39 @@ class JobRecord:
     attempts: int
     crashes: int
     archive_error: str | None
+
+
+@dataclass(frozen=True)
+class MarginRecord:
+    """One row of the margins table: the range and precision as resolved at submission, the
+    probes planned per round (``parallel``); ``report`` is the MarginReport JSON once done."""
+
+    seq: int
+    id: str
+    status: JobStatus
+    request: str
+    low: float
+    high: float
+    precision: float
+    levels: int
+    parallel: int
+    created_at: float
+    started_at: float | None
+    finished_at: float | None
+    error: str | None
+    report: str | None
+
+
+@dataclass(frozen=True)
+class ProbeRecord:
+    """One probe of a margin: the value, the round that asked for it and its plan job (None
+    until the job is created), or why the probe's request was refused without a job (its
+    start or target posture is infeasible at this value)."""
+
+    value: float
+    round: int
+    job_id: str | None
+    refused: str | None
 
 
 class QueueFull(Exception):
@@ -117,6 +231,9 @@ class JobStore:
         # or cancel a job switch to FULL so that they also survive a power loss.
         self._db.execute("PRAGMA synchronous=NORMAL")
         self._db.executescript(_SCHEMA)
+        self._db.execute("PRAGMA foreign_keys=ON")
+        self._db.executescript(_ATTEMPT_SCHEMA)
+        self._db.executescript(_MARGIN_SCHEMA)
         self._read_lock = threading.Lock()
         self._reader = _connect(path)
 
@@ -224,6 +341,7 @@ class JobStore:
                     " stage = 'canceled' WHERE id = ?",
                     (time.time(), "canceled on request", job_id),
                 )
+                _end_attempt(db, job_id, None, AttemptOutcome.canceled, "canceled on request")
             row = db.execute(f"SELECT {_COLUMNS} FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _record(row), before
 
@@ -232,6 +350,11 @@ class JobStore:
     def recover(self) -> int:
         """Put every ``running`` job back in the queue (its server died); returns how many."""
         with self._tx() as db:
+            db.execute(
+                "UPDATE attempts SET outcome = ?, finished_at = ?, error = ? WHERE outcome IS NULL"
+                " AND job_id IN (SELECT id FROM jobs WHERE status = 'running')",
+                (AttemptOutcome.requeued.value, time.time(), "the server stopped while it ran"),
+            )
             cur = db.execute(
                 "UPDATE jobs SET status = 'queued', started_at = NULL, stage = 'queued',"
                 " fraction = 0 WHERE status = 'running'"
@@ -253,6 +376,12 @@ class JobStore:
                 f" RETURNING {_COLUMNS}",
                 (time.time(),),
             ).fetchone()
+            if row is not None:
+                job = _record(row)
+                db.execute(
+                    "INSERT INTO attempts (job_id, attempt, started_at) VALUES (?, ?, ?)",
+                    (job.id, job.attempts, job.started_at),
+                )
         return _record(row) if row else None
 
     def set_progress(self, job_id: str, attempt: int, stage: str, fraction: float) -> None:
@@ -270,7 +399,10 @@ class JobStore:
         result_status: str,
         exchanges: int | None,
         archive_error: str | None = None,
+        mode: str | None = None,
+        planning_seconds: float | None = None,
     ) -> bool:
+        """Mark the attempt succeeded; ``mode`` and ``planning_seconds`` go to its attempt row."""
         with self._tx() as db:
             cur = db.execute(
                 "UPDATE jobs SET status = 'succeeded', finished_at = ?, stage = 'done',"
@@ -278,15 +410,34 @@ class JobStore:
                 " archive_error = ? WHERE id = ? AND attempts = ? AND status = 'running'",
                 (time.time(), result_status, exchanges, archive_error, job_id, attempt),
             )
+            if cur.rowcount == 1:
+                _end_attempt(db, job_id, attempt, AttemptOutcome.succeeded, None)
+                db.execute(
+                    "UPDATE attempts SET mode = ?, planning_seconds = ? WHERE seq = (SELECT"
+                    " MAX(seq) FROM attempts WHERE job_id = ? AND attempt = ?)",
+                    (mode, planning_seconds, job_id, attempt),
+                )
             return cur.rowcount == 1
 
-    def fail(self, job_id: str, attempt: int, error: str, crashed: bool = False) -> bool:
+    def fail(
+        self,
+        job_id: str,
+        attempt: int,
+        error: str,
+        crashed: bool = False,
+        outcome: AttemptOutcome | None = None,
+    ) -> bool:
+        """Mark the attempt failed; its attempt row's outcome is ``outcome`` (default: crashed
+        or failed)."""
         with self._tx() as db:
             cur = db.execute(
                 "UPDATE jobs SET status = 'failed', finished_at = ?, stage = 'failed', error = ?,"
                 " crashes = crashes + ? WHERE id = ? AND attempts = ? AND status = 'running'",
                 (time.time(), error, int(crashed), job_id, attempt),
             )
+            if cur.rowcount == 1:
+                default = AttemptOutcome.crashed if crashed else AttemptOutcome.failed
+                _end_attempt(db, job_id, attempt, outcome or default, error)
             return cur.rowcount == 1
 
     def retry(self, job_id: str, attempt: int, error: str) -> bool:
@@ -298,9 +449,13 @@ class JobStore:
                 " WHERE id = ? AND attempts = ? AND status = 'running'",
                 (error, job_id, attempt),
             )
+            if cur.rowcount == 1:
+                _end_attempt(db, job_id, attempt, AttemptOutcome.crashed, error)
             return cur.rowcount == 1
 
-    def requeue(self, job_id: str, attempt: int) -> bool:
+    def requeue(
+        self, job_id: str, attempt: int, reason: str = "the server stopped while it ran"
+    ) -> bool:
         """Return a running job to the queue without blame (e.g. at shutdown)."""
         with self._tx() as db:
             cur = db.execute(
@@ -308,7 +463,224 @@ class JobStore:
                 " fraction = 0 WHERE id = ? AND attempts = ? AND status = 'running'",
                 (job_id, attempt),
             )
+            if cur.rowcount == 1:
+                _end_attempt(db, job_id, attempt, AttemptOutcome.requeued, reason)
             return cur.rowcount == 1
+
+    # --- attempts -------------------------------------------------------------------------
+
+    def attempt_started(self, job_id: str, attempt: int, worker: str) -> bool:
+        """Record the worker of a running attempt. A second start of the same attempt (Dask ran
+        it again after losing its worker) closes the first run as ``lost`` and opens a new
+        row; returns whether it was such a rerun."""
+        with self._tx() as db:
+            row = db.execute(
+                "SELECT seq, worker FROM attempts WHERE job_id = ? AND attempt = ?"
+                " AND outcome IS NULL ORDER BY seq DESC LIMIT 1",
+                (job_id, attempt),
+            ).fetchone()
+            if row is None:
+                return False  # the attempt has ended already
+            seq, previous = row
+            if previous is None:
+                db.execute("UPDATE attempts SET worker = ? WHERE seq = ?", (worker, seq))
+                return False
+            now = time.time()
+            db.execute(
+                "UPDATE attempts SET outcome = ?, finished_at = ?, error = ? WHERE seq = ?",
+                (
+                    AttemptOutcome.lost.value,
+                    now,
+                    f"worker {previous} was lost; the cluster ran the attempt again on {worker}",
+                    seq,
+                ),
+            )
+            db.execute(
+                "INSERT INTO attempts (job_id, attempt, worker, started_at) VALUES (?, ?, ?, ?)",
+                (job_id, attempt, worker, now),
+            )
+            return True
+
+    def end_attempt(
+        self, job_id: str, attempt: int, outcome: AttemptOutcome, error: str | None
+    ) -> None:
+        """Close the attempt's open run, if any (e.g. when its job was ended elsewhere)."""
+        with self._tx() as db:
+            _end_attempt(db, job_id, attempt, outcome, error)
+
+    def attempts(self, job_ids: list[str]) -> dict[str, list[AttemptRecord]]:
+        """The attempts of each of ``job_ids`` (at most a page of them), oldest first."""
+        found: dict[str, list[AttemptRecord]] = {job_id: [] for job_id in job_ids}
+        if not job_ids:
+            return found
+        marks = ", ".join("?" * len(job_ids))
+        rows = self._read(
+            "SELECT job_id, attempt, worker, started_at, finished_at, outcome, error"
+            f" FROM attempts WHERE job_id IN ({marks}) ORDER BY seq",
+            tuple(job_ids),
+        )
+        for job_id, attempt, worker, started, finished, outcome, error in rows:
+            found[str(job_id)].append(
+                AttemptRecord(
+                    str(job_id),
+                    int(str(attempt)),
+                    None if worker is None else str(worker),
+                    float(str(started)),
+                    None if finished is None else float(str(finished)),
+                    None if outcome is None else AttemptOutcome(str(outcome)),
+                    None if error is None else str(error),
+                )
+            )
+        return found
+
+    def attempt_outcomes(self) -> dict[str, int]:
+        """How many stored attempts ended with each outcome (``running`` for open ones)."""
+        rows = self._read("SELECT outcome, COUNT(*) FROM attempts GROUP BY outcome")
+        counts = {o.value: 0 for o in AttemptOutcome} | {"running": 0}
+        for outcome, n in rows:
+            counts["running" if outcome is None else str(outcome)] = int(str(n))
+        return counts
+
+    def planning_times(self, bounds: tuple[float, ...]) -> dict[str, PlanningTimes]:
+        """Planning seconds of the succeeded attempts by mode, counted at each upper bound."""
+        below = ", ".join(f"SUM(planning_seconds <= {float(b)!r})" for b in bounds)
+        rows = self._read(
+            f"SELECT mode, COUNT(*), SUM(planning_seconds), {below} FROM attempts"
+            " WHERE outcome = 'succeeded' AND planning_seconds IS NOT NULL GROUP BY mode"
+        )
+        times: dict[str, PlanningTimes] = {}
+        for mode, count, total, *counts in rows:
+            times["unknown" if mode is None else str(mode)] = PlanningTimes(
+                [(b, int(str(c))) for b, c in zip(bounds, counts, strict=True)],
+                int(str(count)),
+                float(str(total)),
+            )
+        return times
+
+    # --- design margins -------------------------------------------------------------------
+
+    def create_margin(
+        self,
+        request: str,
+        low: float,
+        high: float,
+        precision: float,
+        levels: int,
+        parallel: int,
+    ) -> MarginRecord:
+        """Insert a queued margin (no probes yet: the coordinator asks for the first round)."""
+        margin_id = str(uuid.uuid4())
+        with self._tx(durable=True) as db:
+            row = db.execute(
+                "INSERT INTO margins (id, status, request, low, high, precision, levels, parallel,"
+                " created_at) VALUES (?, 'queued', ?, ?, ?, ?, ?, ?, ?)"
+                f" RETURNING {_MARGIN_COLUMNS}",
+                (margin_id, request, low, high, precision, levels, parallel, time.time()),
+            ).fetchone()
+        return _margin_record(row)
+
+    def get_margin(self, margin_id: str) -> MarginRecord | None:
+        rows = self._read(f"SELECT {_MARGIN_COLUMNS} FROM margins WHERE id = ?", (margin_id,))
+        return _margin_record(rows[0]) if rows else None
+
+    def active_margins(self) -> list[MarginRecord]:
+        """Queued and running margins, oldest first."""
+        rows = self._read(
+            f"SELECT {_MARGIN_COLUMNS} FROM margins WHERE status IN ('queued', 'running')"
+            " ORDER BY seq"
+        )
+        return [_margin_record(r) for r in rows]
+
+    def margin_probes(self, margin_id: str) -> list[ProbeRecord]:
+        """The margin's probes in the order they were asked for (round, then value)."""
+        rows = self._read(
+            "SELECT value, round, job_id, refused FROM margin_probes WHERE margin_id = ?"
+            " ORDER BY round, value",
+            (margin_id,),
+        )
+        return [
+            ProbeRecord(
+                float(str(v)),
+                int(str(r)),
+                None if j is None else str(j),
+                None if x is None else str(x),
+            )
+            for v, r, j, x in rows
+        ]
+
+    def add_margin_probes(self, margin_id: str, round_: int, values: list[float]) -> bool:
+        """Record the values of a new round (not yet jobs); False if the margin has finished."""
+        with self._tx(durable=True) as db:
+            row = db.execute("SELECT status FROM margins WHERE id = ?", (margin_id,)).fetchone()
+            if row is None or JobStatus(row[0]).finished:
+                return False
+            db.executemany(
+                "INSERT OR IGNORE INTO margin_probes (margin_id, value, round) VALUES (?, ?, ?)",
+                [(margin_id, value, round_) for value in values],
+            )
+        return True
+
+    def attach_probe_job(self, margin_id: str, value: float, job_id: str) -> None:
+        with self._tx() as db:
+            db.execute(
+                "UPDATE margin_probes SET job_id = ? WHERE margin_id = ? AND value = ?",
+                (job_id, margin_id, value),
+            )
+
+    def refuse_probe(self, margin_id: str, value: float, reason: str) -> None:
+        with self._tx() as db:
+            db.execute(
+                "UPDATE margin_probes SET refused = ? WHERE margin_id = ? AND value = ?",
+                (reason, margin_id, value),
+            )
+
+    def start_margin(self, margin_id: str) -> None:
+        with self._tx() as db:
+            db.execute(
+                "UPDATE margins SET status = 'running', started_at = ?"
+                " WHERE id = ? AND status = 'queued'",
+                (time.time(), margin_id),
+            )
+
+    def finish_margin(
+        self, margin_id: str, status: JobStatus, report: str | None, error: str | None
+    ) -> bool:
+        """Mark an active margin succeeded (with its report) or failed (with the error)."""
+        with self._tx(durable=True) as db:
+            cur = db.execute(
+                "UPDATE margins SET status = ?, finished_at = ?, report = ?, error = ?"
+                " WHERE id = ? AND status IN ('queued', 'running')",
+                (status.value, time.time(), report, error, margin_id),
+            )
+            return cur.rowcount == 1
+
+    def cancel_margin(self, margin_id: str) -> tuple[MarginRecord | None, JobStatus | None]:
+        """Cancel an active margin and its queued or running probe jobs in one transaction;
+        returns (margin after, status before)."""
+        with self._tx(durable=True) as db:
+            row = db.execute(
+                f"SELECT {_MARGIN_COLUMNS} FROM margins WHERE id = ?", (margin_id,)
+            ).fetchone()
+            if row is None:
+                return None, None
+            before = _margin_record(row).status
+            if not before.finished:
+                now = time.time()
+                db.execute(
+                    "UPDATE margins SET status = 'canceled', finished_at = ?, error = ?"
+                    " WHERE id = ?",
+                    (now, "canceled on request", margin_id),
+                )
+                db.execute(
+                    "UPDATE jobs SET status = 'canceled', finished_at = ?, error = ?,"
+                    " stage = 'canceled' WHERE status IN ('queued', 'running') AND id IN"
+                    " (SELECT job_id FROM margin_probes WHERE margin_id = ?)",
+                    (now, "canceled with its margin", margin_id),
+                )
+            row = db.execute(
+                f"SELECT {_MARGIN_COLUMNS} FROM margins WHERE id = ?", (margin_id,)
+            ).fetchone()
+        return _margin_record(row), before
 
     # --- retention (service.jobs.retention) -----------------------------------------------
 
@@ -333,6 +705,21 @@ class JobStore:
             return cur.rowcount == 1
 
 
+def _end_attempt(
+    db: sqlite3.Connection,
+    job_id: str,
+    attempt: int | None,
+    outcome: AttemptOutcome,
+    error: str | None,
+) -> None:
+    """Close the open run of ``attempt`` (of any attempt with None) of ``job_id``."""
+    db.execute(
+        "UPDATE attempts SET outcome = ?, finished_at = ?, error = ? WHERE job_id = ?"
+        " AND outcome IS NULL AND (? IS NULL OR attempt = ?)",
+        (outcome.value, time.time(), error, job_id, attempt, attempt),
+    )
+
+
 def _connect(path: Path) -> sqlite3.Connection:
     return sqlite3.connect(path, timeout=30.0, isolation_level=None, check_same_thread=False)
 
@@ -341,3 +728,9 @@ def _record(row: tuple[object, ...]) -> JobRecord:
     values = list(row)
     values[2] = JobStatus(str(values[2]))
     return JobRecord(*values)  # type: ignore[arg-type]  # columns match the fields in order
+
+
+def _margin_record(row: tuple[object, ...]) -> MarginRecord:
+    values = list(row)
+    values[2] = JobStatus(str(values[2]))
+    return MarginRecord(*values)  # type: ignore[arg-type]  # columns match the fields in order

@@ -22,12 +22,13 @@ from fastapi.responses import FileResponse
 from pcg.validate import validate
 from schemas.convert import request_to_input
 from schemas.http import ErrorResponse, ValidationErrorResponse
-from schemas.jobs import Job, JobLinks, JobList, JobResult, JobStatus, Progress
+from schemas.jobs import Attempt, Job, JobLinks, JobList, JobResult, JobStatus, Progress
 from schemas.request import PlanRequest
 from schemas.result import PlanResult
+from service.api import disk_full
 from service.api.deps import SchedulerDep, SettingsDep, StoreDep, require_json_body
 from service.executors.worker import ARCHIVE_FILE, PLAN_FILE
-from service.jobs.store import IdempotencyConflict, JobRecord, QueueFull
+from service.jobs.store import AttemptRecord, IdempotencyConflict, JobRecord, QueueFull
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
@@ -70,6 +71,7 @@ IdempotencyKey = Annotated[
             "description": "The queue is full.",
             "headers": {"Retry-After": {"description": "Seconds.", "schema": {"type": "integer"}}},
         },
+        **disk_full.RESPONSES,
     },
 )
 def submit_job(
@@ -88,6 +90,7 @@ def submit_job(
     document = plan_request.model_dump(mode="json", exclude_unset=True)
     canonical = json.dumps(plan_request.model_dump(mode="json"), sort_keys=True)
     digest = hashlib.sha256(canonical.encode()).hexdigest()
+    disk_full.ensure_free_space(settings)  # 507 below the free-space floor
     try:
         record, created = store.create(
             json.dumps(document), digest, idempotency_key, settings.max_queue
@@ -123,15 +126,17 @@ def list_jobs(
     records = store.page(size + 1, before, status)
     more = len(records) > size
     records = records[:size]
+    attempts = store.attempts([r.id for r in records])
     return JobList(
-        jobs=[job_view(r) for r in records],
+        jobs=[job_view(r, attempts[r.id]) for r in records],
         next_cursor=_encode_cursor(records[-1].seq) if more and records else None,
     )
 
 
 @router.get("/{job_id}", summary="A job's state and progress", responses=_NOT_FOUND)
 def get_job(job_id: UUID, store: StoreDep) -> Job:
-    return job_view(_find(store, job_id))
+    record = _find(store, job_id)
+    return job_view(record, store.attempts([record.id])[record.id])
 
 
 @router.get(
@@ -189,7 +194,7 @@ def cancel_job(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> Job:
         raise HTTPException(status_code=409, detail=f"the job has already {before.value}")
     if before == JobStatus.running:
         scheduler.notify()  # its worker is stopped within a scheduler tick
-    return job_view(record)
+    return job_view(record, store.attempts([record.id])[record.id])
 
 
 # --- helpers ------------------------------------------------------------------------------
@@ -197,8 +202,8 @@ def cancel_job(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> Job:
 PLAN_STATUSES = ("found", "no_path", "undecided")
 
 
-def job_view(record: JobRecord) -> Job:
-    """The API view of a stored job."""
+def job_view(record: JobRecord, attempts: list[AttemptRecord] | None = None) -> Job:
+    """The API view of a stored job (``attempts``: its attempt log, from the store)."""
     base = f"/v1/jobs/{record.id}"
     result = None
     if record.status == JobStatus.succeeded and record.result_status in PLAN_STATUSES:
@@ -217,6 +222,18 @@ def job_view(record: JobRecord) -> Job:
         links=JobLinks(
             self=base, plan=f"{base}/plan", archive=f"{base}/archive.mcap", cancel=f"{base}/cancel"
         ),
+        attempt_log=[_attempt_view(a) for a in attempts or []],
+    )
+
+
+def _attempt_view(a: AttemptRecord) -> Attempt:
+    return Attempt(
+        attempt=a.attempt,
+        worker=a.worker,
+        started_at=_time(a.started_at),
+        finished_at=_time(a.finished_at) if a.finished_at is not None else None,
+        outcome=a.outcome,
+        error=a.error,
     )
 
 

@@ -1,0 +1,113 @@
+"""The job record's ``attempt_log`` on the local pool: every run with its worker, times, outcome.
+
+One server for the module (two workers). A worker SIGKILLed mid-job leaves a ``crashed`` run
+and a ``succeeded`` rerun on another worker; a cancel closes its run as ``canceled``; a server
+stopped mid-job leaves ``requeued``, and the next server runs it again.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+from collections.abc import Iterator
+from datetime import datetime
+from typing import Any
+
+import pytest
+from conftest import Server, quick_request, slow_request, straight_request
+
+pytestmark = pytest.mark.timeout(300)
+
+LOADED = 120.0
+HOST = socket.gethostname()
+
+
+def medium_request() -> dict[str, Any]:
+    """Plans for a few seconds (mostly certification, with progress), long enough to be killed
+    mid-job."""
+    return straight_request(3000, cubes_per_cell=10)
+
+
+def planning(job: dict[str, Any]) -> bool:
+    return job["status"] == "running" and job["progress"]["stage"] not in ("queued", "starting")
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    tmp = tmp_path_factory.mktemp("attempts")
+    server = Server(tmp / "data", tmp / "server.log", workers=2, worker_retries=1).start()
+    try:
+        yield server
+    finally:
+        server.stop()
+        server.client.close()
+
+
+def assert_times(run: dict[str, Any]) -> None:
+    assert run["finished_at"] is not None, run
+    assert datetime.fromisoformat(run["started_at"]) <= datetime.fromisoformat(run["finished_at"])
+
+
+def test_a_killed_worker_leaves_a_crashed_run_and_a_rerun(server: Server) -> None:
+    job = server.submit(medium_request())
+    assert job["attempt_log"] == []
+    server.wait(job["id"], planning, timeout=LOADED, interval=0.02)
+    pid = server.worker_of(job["id"], timeout=LOADED)
+    running = server.job(job["id"])["attempt_log"]
+    assert [(r["attempt"], r["worker"], r["outcome"]) for r in running] == [
+        (1, f"{pid}@{HOST}", None)
+    ]
+    os.kill(pid, signal.SIGKILL)
+
+    done = server.wait(job["id"], timeout=LOADED)
+    assert done["status"] == "succeeded" and done["attempts"] == 2, done
+    crashed, rerun = done["attempt_log"]
+    assert crashed["attempt"] == 1 and crashed["worker"] == f"{pid}@{HOST}", crashed
+    assert crashed["outcome"] == "crashed", crashed
+    assert f"worker process {pid} died" in crashed["error"] and "SIGKILL" in crashed["error"]
+    assert rerun["attempt"] == 2 and rerun["outcome"] == "succeeded" and rerun["error"] is None
+    assert rerun["worker"].endswith(f"@{HOST}") and rerun["worker"] != crashed["worker"]
+    for run in (crashed, rerun):
+        assert_times(run)
+    assert crashed["finished_at"] <= rerun["started_at"]
+    # The list shows the same log.
+    (listed,) = [j for j in server.client.get("/v1/jobs").json()["jobs"] if j["id"] == job["id"]]
+    assert listed["attempt_log"] == done["attempt_log"]
+
+
+def test_a_cancel_closes_the_run_as_canceled(server: Server) -> None:
+    job = server.submit(slow_request())
+    server.wait(job["id"], planning, timeout=LOADED)
+    canceled = server.client.post(f"/v1/jobs/{job['id']}/cancel").json()
+    (run,) = canceled["attempt_log"]
+    assert run["outcome"] == "canceled" and run["error"] == "canceled on request", run
+    assert_times(run)
+    # Canceled at once: if no worker took it yet it has no run, else one canceled run.
+    early = server.submit(quick_request())
+    server.client.post(f"/v1/jobs/{early['id']}/cancel")
+    early = server.job(early["id"])
+    assert len(early["attempt_log"]) == early["attempts"] <= 1, early
+    assert all(r["outcome"] == "canceled" for r in early["attempt_log"]), early
+
+
+def test_a_server_stopped_mid_job_leaves_a_requeued_run(server: Server) -> None:
+    # Last in the module: it stops the module's server and starts another on its data dir.
+    job = server.submit(slow_request())
+    server.wait(job["id"], planning, timeout=LOADED)
+    server.stop()
+    again = Server(server.data_dir, server.log_path.with_name("again.log"), workers=1).start()
+    try:
+        rerun = again.wait(job["id"], lambda j: j["attempts"] == 2 and planning(j), timeout=LOADED)
+        again.client.post(f"/v1/jobs/{job['id']}/cancel")
+        log = again.job(job["id"])["attempt_log"]
+    finally:
+        again.stop()
+        again.client.close()
+    assert rerun["status"] == "running", rerun
+    stopped, canceled = log
+    assert stopped["attempt"] == 1 and stopped["outcome"] == "requeued", stopped
+    assert stopped["error"] == "the server shut down while it ran", stopped
+    assert canceled["attempt"] == 2 and canceled["outcome"] == "canceled", canceled
+    for run in log:
+        assert_times(run)
