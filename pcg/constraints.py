@@ -17,7 +17,8 @@ from .tunnel import Tunnel, wall_triple
 PAIR_LIMBS = ((1, 2), (0, 2), (0, 1))
 CORNER_SIGNS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
 
-# Friction inequalities hold strictly; boxes keep this much clearance (times R, in s) from the
+# Friction inequalities hold strictly; boxes keep this much clearance (times the planning radius
+# pcg.validate.planning_radius, R capped at the tunnel diagonal, in s) from the
 # boundary so that floating-point evaluation of a corner never lands on it.
 EQUILIBRIUM_MARGIN = 1e-6
 REACH_MARGIN = 1e-9

@@ -34,7 +34,7 @@ from .partition import count_subcubes, search_graph, subcube_graph, subcubes
 from .planning import Planning
 from .search import BoxPath, SearchResult, search_boxes
 from .tunnel import wall_triple
-from .validate import validate
+from .validate import planning_radius, validate
 
 Mapper = Callable[[Callable[..., ChunkResult], list[tuple[Any, ...]]], Sequence[ChunkResult]]
 """``mapper(fn, args_list)`` returns ``[fn(*args) for args in args_list]``, computed anywhere
@@ -74,9 +74,14 @@ def plan(
     stats = Stats(mode=str(problem.cubes_per_cell))
     t_start = time.perf_counter()
     tunnel, ends = validate(problem)
+    # Every stage works with the planning radius (R capped at the tunnel's diagonal): the same
+    # feasible postures, and tolerances that are fractions of R stay at the tunnel's scale.
+    problem = dataclasses.replace(
+        problem, robot_radius=planning_radius(tunnel, float(problem.robot_radius))
+    )
     mu, radius = float(problem.friction), float(problem.robot_radius)
     start, target = ends.start, ends.target
-    if np.all(np.abs(start - target) <= 1e-9 * (1 + np.abs(target))):
+    if np.all(np.abs(start - target) <= 1e-9 * (radius + np.abs(target))):
         # Already there: the gait is the start posture alone.
         steps = [make_step(tunnel, np.stack([start, start], 1), ends.start_wall_triple, None)]
         stats.seconds["total"] = time.perf_counter() - t_start

@@ -14,6 +14,16 @@ import numpy as np
 
 from .errors import InvalidRequest
 
+MAX_COORDINATE = 1e9
+"""Largest |x| or |y| of a wall end point, in the request's length unit. Past it, float64
+differences of coordinates lose the digits the tolerances need (they are relative to the
+tunnel's length scale, see :mod:`pcg.validate`), and squared lengths of 1e18 are still far from
+overflow; a tunnel that needs larger numbers needs a larger unit."""
+
+SHORTEST_WALL_FRACTION = 1e-9
+"""A wall shorter than this fraction of the tunnel's extent (its largest |coordinate| or its
+bounding-box diagonal) has no well-defined direction in float64: it counts as zero length."""
+
 WallTriple = tuple[int, int, int]
 """The 0-based wall of each of the three limbs."""
 
@@ -43,6 +53,12 @@ class Tunnel:
         return int(self.length.shape[0])
 
     @property
+    def diagonal(self) -> float:
+        """Length of the diagonal of the walls' bounding box (> 0)."""
+        points = np.concatenate([self.start, self.end])
+        return float(np.hypot(*(points.max(axis=0) - points.min(axis=0))))
+
+    @property
     def total_length(self) -> float:
         return float(self.offset[-1] + self.length[-1])
 
@@ -64,23 +80,39 @@ class Tunnel:
 def build_tunnel(walls: np.ndarray) -> Tunnel:
     """Validate an (n, 2, 2) wall array and return its geometry.
 
-    Raises InvalidRequest naming ``tunnel.walls`` (or one wall) when there are fewer than two
-    walls, a coordinate is not finite, or a wall has zero length.
+    Raises InvalidRequest naming ``tunnel.walls`` or the exact coordinate
+    (``tunnel.walls[i].start[0]``) when there are fewer than two walls, a coordinate is not
+    finite or larger than MAX_COORDINATE in magnitude, or a wall has (next to) zero length.
     """
     arr = np.asarray(walls, dtype=float)
     if arr.ndim != 3 or arr.shape[1:] != (2, 2):
         raise InvalidRequest("tunnel.walls", "each wall needs a start and an end point [x, y]")
     if arr.shape[0] < 2:
         raise InvalidRequest("tunnel.walls", f"a tunnel needs at least 2 walls, got {arr.shape[0]}")
-    for i in range(arr.shape[0]):
-        if not np.all(np.isfinite(arr[i])):
-            raise InvalidRequest(f"tunnel.walls[{i}]", "coordinates must be finite numbers")
+    for i, end, axis in zip(*np.nonzero(~(np.abs(arr) <= MAX_COORDINATE)), strict=True):
+        field = f"tunnel.walls[{i}].{('start', 'end')[end]}[{axis}]"
+        value = arr[i, end, axis]
+        if not np.isfinite(value):
+            raise InvalidRequest(field, "coordinates must be finite numbers")
+        raise InvalidRequest(
+            field, f"|{value:g}| is larger than {MAX_COORDINATE:g}; use a larger length unit"
+        )
     start, end = arr[:, 0], arr[:, 1]
     delta = end - start
     length = np.hypot(delta[:, 0], delta[:, 1])
-    scale = max(1.0, float(np.max(np.abs(arr))))
-    for bad in np.flatnonzero(length <= 1e-9 * scale).tolist():
-        raise InvalidRequest(f"tunnel.walls[{bad}]", "wall has zero length (start equals end)")
+    points = arr.reshape(-1, 2)
+    extent = max(
+        float(np.max(np.abs(points))),
+        float(np.hypot(*(points.max(axis=0) - points.min(axis=0)))),
+    )
+    for bad in np.flatnonzero(length <= SHORTEST_WALL_FRACTION * extent).tolist():
+        reason = (
+            "wall has zero length (start equals end)"
+            if length[bad] == 0
+            else f"wall has next to zero length ({length[bad]:g}, less than "
+            f"{SHORTEST_WALL_FRACTION:g} of the tunnel's extent {extent:g})"
+        )
+        raise InvalidRequest(f"tunnel.walls[{bad}]", reason)
     tangent = delta / length[:, None]
     normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1)
     offset = np.concatenate([[0.0], np.cumsum(length)[:-1]])

@@ -1,4 +1,25 @@
-"""Input checks that the pipeline runs before any work: numbers, ranges, start and target."""
+"""Input checks that the pipeline runs before any work: numbers, ranges, start and target.
+
+Magnitudes. Every tolerance of the planner is relative: lengths compare against the tunnel's
+length scale (:func:`planning_radius`: the robot radius R, capped at the tunnel's bounding-box
+diagonal), and the friction rows are normalised, so a problem scaled by any factor plans the
+same. What float64 cannot hold exactly enough is refused, naming the field:
+
+- coordinates: |x| <= MAX_COORDINATE (1e9, :mod:`pcg.tunnel`), walls longer than 1e-9 of the
+  tunnel's extent;
+- robot_radius <= MAX_ROBOT_RADIUS (1e9); a larger R changes nothing once it exceeds the
+  tunnel (it is capped at the diagonal);
+- friction <= MAX_FRICTION (1e6): the cone quantity mu d.n - |d.t| then carries rounding of
+  about 1e-16 mu |d| <= 2e-10 times the length scale, below the 1e-9 slack of the model (and a
+  cone of mu = 1e6 is a half-plane to within a microradian, so larger values add nothing);
+- the length scale must be at least MIN_SCALE_FRACTION (1e-6) of the tunnel's extent (its
+  total wall length and largest |coordinate|): s and the points are computed with absolute
+  rounding of about 1e-16 of the extent, which must stay far below the equilibrium margin
+  (1e-6 of the length scale) and the reach margin (1e-9 of it);
+- and at least MIN_LENGTH_SCALE (1e-3 of the length unit): the stages' equality tests of
+  footholds (start = target, shared interval ends) use 1e-9 (1 + |s|), relative for |s| >= 1
+  and absolute below, which at 1e-3 is 1e-6 of the scale, the equilibrium margin itself.
+"""
 
 from __future__ import annotations
 
@@ -19,13 +40,61 @@ from .errors import InfeasiblePosture, InvalidRequest
 from .model import PlanInput
 from .tunnel import Tunnel, WallTriple, build_tunnel, wall_triple
 
+MAX_ROBOT_RADIUS = 1e9
+MAX_FRICTION = 1e6
+MIN_SCALE_FRACTION = 1e-6
+MIN_LENGTH_SCALE = 1e-3
+RANGE_SLACK = 1e-9  # footholds this far (times the length scale) outside [0, L] are clipped
 
-def _positive(value: float, field: str) -> float:
+
+def _positive(value: float, field: str, largest: float) -> float:
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
         raise InvalidRequest(field, "must be a finite number")
     if value <= 0:
         raise InvalidRequest(field, f"must be greater than 0, got {value}")
+    if value > largest:
+        raise InvalidRequest(field, f"must be at most {largest:g}, got {value:g}")
     return float(value)
+
+
+def planning_radius(tunnel: Tunnel, robot_radius: float) -> float:
+    """The robot radius the planner works with: R, capped at the tunnel's bounding-box diagonal.
+
+    Any three points of the tunnel fit in a disc of half the diagonal, so a larger R makes no
+    posture more or less feasible; the cap keeps every tolerance that is a fraction of R
+    (equilibrium margins, footpad tolerances, grid sizes) at the scale of the tunnel itself.
+    """
+    return min(float(robot_radius), tunnel.diagonal)
+
+
+def _check_scale(tunnel: Tunnel, robot_radius: float) -> float:
+    """The length scale (planning_radius), refused when float64 cannot resolve it."""
+    scale = planning_radius(tunnel, robot_radius)
+    farthest = float(np.max(np.abs(np.concatenate([tunnel.start, tunnel.end]))))
+    extent = max(tunnel.total_length, farthest)
+    if scale < MIN_LENGTH_SCALE:
+        small_robot = robot_radius < tunnel.diagonal
+        raise InvalidRequest(
+            "robot_radius" if small_robot else "tunnel.walls",
+            f"{'the robot radius' if small_robot else 'the tunnel diagonal'} {scale:g} is less "
+            f"than {MIN_LENGTH_SCALE:g} of the length unit, too small for the planner's "
+            "tolerances: use a smaller unit",
+        )
+    if scale >= MIN_SCALE_FRACTION * extent:
+        return scale
+    if robot_radius < tunnel.diagonal:
+        raise InvalidRequest(
+            "robot_radius",
+            f"{robot_radius:g} is too small for this tunnel: it must be at least "
+            f"{MIN_SCALE_FRACTION:g} of the tunnel's extent {extent:g} (its total wall length "
+            "and largest |coordinate|) for float64 geometry; move the origin closer or plan a "
+            "shorter tunnel",
+        )
+    raise InvalidRequest(
+        "tunnel.walls",
+        f"the tunnel is {tunnel.diagonal:g} across but lies {farthest:g} from the origin, more "
+        f"than {1 / MIN_SCALE_FRACTION:g} times its size; move the origin closer",
+    )
 
 
 @dataclass(frozen=True)
@@ -58,10 +127,10 @@ def validate(problem: PlanInput) -> tuple[Tunnel, Endpoints]:
     """Check every field; return the tunnel and the checked start and target postures.
 
     Raises InvalidRequest (or InfeasiblePosture for start and target) naming the field at
-    fault."""
+    fault. The postures' margins are relative to :func:`planning_radius`."""
     tunnel = build_tunnel(problem.walls)
-    _positive(problem.friction, "friction")
-    radius = _positive(problem.robot_radius, "robot_radius")
+    _positive(problem.friction, "friction", MAX_FRICTION)
+    radius = _check_scale(tunnel, _positive(problem.robot_radius, "robot_radius", MAX_ROBOT_RADIUS))
     p = problem.cubes_per_cell
     if not (p == "auto" or (isinstance(p, int) and not isinstance(p, bool) and p >= 1)):
         raise InvalidRequest("cubes_per_cell", f'must be a positive integer or "auto", got {p!r}')
@@ -86,15 +155,18 @@ def _endpoint(
     if not np.all(np.isfinite(posture)):
         raise InvalidRequest(name, "footholds must be finite numbers")
     total = tunnel.total_length
+    slack = RANGE_SLACK * radius
     for limb, s in enumerate(posture):
-        if not (-1e-9 <= s <= total + 1e-9):
+        if not (-slack <= s <= total + slack):
             raise InvalidRequest(
                 f"{name}[{limb}]",
                 f"foothold s = {s:g} is outside the walls' range [0, {total:g}]",
             )
     posture = np.clip(posture, 0.0, total)
     walls = wall_triple(tunnel.wall_of(posture))
-    liftable = _check_posture(tunnel, name, posture, walls, problem.friction, radius)
+    liftable = _check_posture(
+        tunnel, name, posture, walls, problem.friction, radius, float(problem.robot_radius)
+    )
     return posture, np.array(walls), liftable
 
 
@@ -105,14 +177,17 @@ def _check_posture(
     walls: tuple[int, int, int],
     mu: float,
     radius: float,
+    robot_radius: float,
 ) -> np.ndarray:
+    """Liftable limbs (3,) of a posture; ``radius`` is the planning radius (the margins'
+    scale), ``robot_radius`` the request's (for the message)."""
     points = limb_points(tunnel, posture, walls)
     need = float(enclosing_radius(points))
     if need > radius:
         raise InfeasiblePosture(
             name,
             f"footholds are out of reach: they need a robot radius of "
-            f"{need:.2f}, more than robot_radius {radius:g}",
+            f"{need:.2f}, more than robot_radius {robot_radius:g}",
         )
     cell = cell_constraints(tunnel, walls, mu)
     value = pair_margins(cell, posture[None], posture[None])[0]

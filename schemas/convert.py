@@ -1,7 +1,7 @@
 """Explicit conversions between the contract's JSON models and the planner's data types.
 
 ``request_to_input`` turns a validated :class:`PlanRequest` into a :class:`pcg.model.PlanInput`,
-enforcing the deployment's size limits; ``output_to_result`` turns a
+enforcing the deployment's size limits (:mod:`schemas.limits`); ``output_to_result`` turns a
 :class:`pcg.model.PlanOutput` into the contract's :class:`PlanResult`.
 """
 
@@ -9,50 +9,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from pcg.errors import InvalidRequest
-from pcg.model import PlanInput, PlanOptions, PlanOutput, Stats, Step
+from pcg.model import PlanInput, PlanOutput, Stats, Step
+from schemas.limits import RequestLimits, check_limits, plan_options
 from schemas.request import PlanRequest
 from schemas.result import PlanResult
 
-
-@dataclass(frozen=True)
-class RequestLimits:
-    """Size limits a deployment puts on requests (None = unlimited).
-
-    max_walls : most walls in ``tunnel.walls``; max_cubes_per_cell : largest integer
-    ``cubes_per_cell``; max_subcubes, max_grid_boxes : passed to :class:`pcg.model.PlanOptions`
-    (None keeps the planner's defaults).
-    """
-
-    max_walls: int | None = None
-    max_cubes_per_cell: int | None = None
-    max_subcubes: int | None = None
-    max_grid_boxes: int | None = None
-
-
-def check_limits(req: PlanRequest, limits: RequestLimits) -> None:
-    """Raise :class:`InvalidRequest` naming the field when ``req`` exceeds ``limits``."""
-    n_walls = len(req.tunnel.walls)
-    if limits.max_walls is not None and n_walls > limits.max_walls:
-        raise InvalidRequest(
-            "tunnel.walls", f"at most {limits.max_walls} walls are allowed, got {n_walls}"
-        )
-    p = req.cubes_per_cell
-    if (
-        isinstance(p, int)
-        and limits.max_cubes_per_cell is not None
-        and p > limits.max_cubes_per_cell
-    ):
-        raise InvalidRequest(
-            "cubes_per_cell",
-            f"at most {limits.max_cubes_per_cell} cubes per cell are allowed, got {p}; "
-            'use "auto" to let the planner choose',
-        )
+__all__ = ["RequestLimits", "check_limits", "jsonable", "output_to_result", "request_to_input"]
 
 
 def request_to_input(
@@ -68,15 +34,7 @@ def request_to_input(
     limits = limits or RequestLimits()
     check_limits(req, limits)
     walls = np.array([[w.start, w.end] for w in req.tunnel.walls], dtype=float).reshape(-1, 2, 2)
-    defaults = PlanOptions()
-    options = PlanOptions(
-        min_segment_fraction=req.min_segment_fraction,
-        arrangement=req.arrangement,
-        certify=req.certify,
-        max_subcubes=limits.max_subcubes or defaults.max_subcubes,
-        max_grid_boxes=limits.max_grid_boxes or defaults.max_grid_boxes,
-        workers=workers,
-    )
+    options = plan_options(req, limits, workers)
     return PlanInput(
         walls=walls,
         friction=float(req.friction),

@@ -18,10 +18,18 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from pcg.tunnel import MAX_COORDINATE
+from pcg.validate import MAX_FRICTION, MAX_ROBOT_RADIUS
+
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 """A finite JSON number (integer or float); strings, booleans, NaN and infinities are rejected."""
 
-Point = tuple[Finite, Finite]
+Coordinate = Annotated[
+    float, Field(strict=True, allow_inf_nan=False, ge=-MAX_COORDINATE, le=MAX_COORDINATE)
+]
+"""A finite wall coordinate of magnitude at most 1e9 (schemas.limits has every bound)."""
+
+Point = tuple[Coordinate, Coordinate]
 """A point ``[x, y]`` in the plane, in the length unit of the request."""
 
 Posture = tuple[Finite, Finite, Finite]
@@ -75,8 +83,12 @@ class PlanRequest(BaseModel):
     )
 
     tunnel: Tunnel
-    friction: Finite = Field(gt=0, description="Lower bound on the Coulomb friction coefficient.")
-    robot_radius: Finite = Field(gt=0, description="Length of a fully stretched limb.")
+    friction: Finite = Field(
+        gt=0, le=MAX_FRICTION, description="Lower bound on the Coulomb friction coefficient."
+    )
+    robot_radius: Finite = Field(
+        gt=0, le=MAX_ROBOT_RADIUS, description="Length of a fully stretched limb."
+    )
     start: Posture = Field(description="Start posture [s1, s2, s3] (arc length of each limb).")
     target: Posture = Field(description="Target posture [s1, s2, s3].")
     cubes_per_cell: CubesPerCell = Field(

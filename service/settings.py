@@ -13,7 +13,14 @@ from pathlib import Path
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from schemas.convert import RequestLimits
+from schemas.limits import (
+    JOB_TIMEOUT,
+    MAX_BODY_BYTES,
+    MAX_CUBES_PER_CELL,
+    MAX_WALLS,
+    TIME_BUDGET_SHARE,
+    RequestLimits,
+)
 from service.local_fanout import available_cpus
 from service.units import parse_duration, parse_size
 
@@ -46,16 +53,20 @@ class Settings(BaseSettings):
     dask_result_timeout: float = Field(
         default=60.0, gt=0, description="Seconds to fetch one job's result from the cluster."
     )
-    job_timeout: float = Field(default=600.0, gt=0, description="Wall-clock seconds per attempt.")
+    job_timeout: float = Field(
+        default=JOB_TIMEOUT, gt=0, description="Wall-clock seconds per attempt."
+    )
     worker_retries: int = Field(
         default=1, ge=0, description="Re-runs of a job whose worker process died."
     )
     worker_memory_mb: int | None = Field(
         default=None, gt=0, description="Address-space limit of each worker (RLIMIT_AS)."
     )
-    max_body_bytes: int = Field(default=1_048_576, gt=0, description="Request bodies over: 413.")
-    max_walls: int = Field(default=256, ge=2)
-    max_cubes_per_cell: int = Field(default=64, ge=1)
+    max_body_bytes: int = Field(
+        default=MAX_BODY_BYTES, gt=0, description="Request bodies over: 413."
+    )
+    max_walls: int = Field(default=MAX_WALLS, ge=2)
+    max_cubes_per_cell: int = Field(default=MAX_CUBES_PER_CELL, ge=1)
     max_subcubes: int | None = Field(default=None, gt=0, description="Planner's arrangement cap.")
     max_queue: int = Field(default=1000, ge=1, description="Queued jobs over: 429.")
     retry_after: int = Field(default=5, ge=1, description="Retry-After seconds with a 429 or 507.")
@@ -115,10 +126,14 @@ class Settings(BaseSettings):
 
     @property
     def limits(self) -> RequestLimits:
+        """The request limits of schemas.limits with these settings' values (the CLI applies
+        schemas.limits.DEFAULT_LIMITS, the same values with the default settings)."""
         return RequestLimits(
+            max_body_bytes=self.max_body_bytes,
             max_walls=self.max_walls,
             max_cubes_per_cell=self.max_cubes_per_cell,
             max_subcubes=self.max_subcubes,
+            time_budget=TIME_BUDGET_SHARE * self.job_timeout,
         )
 
     @property

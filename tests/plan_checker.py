@@ -5,11 +5,13 @@ Nothing here imports the planner (``pcg``, ``schemas``, ``service``). Geometry f
 n_i = t_i rotated +90 degrees (inward). Limbs and walls are 1-based in every public function and
 in the JSON; 0-based indices appear only in private helpers (suffix ``0``).
 
-Tolerances, all relative to the robot radius R:
-- equilibrium is strict: mu d.n - |d.t| > 1e-9 R (slack only towards strictness);
+Tolerances, all relative to the length scale h = min(R, D), the robot radius R capped at the
+diagonal D of the walls' bounding box (a robot larger than the tunnel does not make the tunnel's
+geometry coarser; any three points of the tunnel fit in a disc of radius D / 2):
+- equilibrium is strict: mu d.n - |d.t| > 1e-9 h (slack only towards strictness);
 - reach: enclosing radius <= R (1 + 1e-9);
-- footholds vs start/target and points vs x(footholds): 1e-6 R;
-- containment (footholds in segments, segments in walls) and "identical"/"point" segments: 1e-9 R.
+- footholds vs start/target and points vs x(footholds): 1e-6 h;
+- containment (footholds in segments, segments in walls) and "identical"/"point" segments: 1e-9 h.
 """
 
 from __future__ import annotations
@@ -35,7 +37,8 @@ class WallGeometry:
     """Stacked wall geometry, arrays indexed by 0-based wall.
 
     starts, ends, tangents, normals : (n, 2); lengths, offsets : (n,) (offsets = l_i);
-    total : L; mu : friction; R : robot radius.
+    total : L; mu : friction; R : robot radius; scale : min(R, bounding-box diagonal), the
+    length the tolerances are fractions of.
     """
 
     starts: np.ndarray
@@ -47,6 +50,7 @@ class WallGeometry:
     total: float
     mu: float
     R: float
+    scale: float
 
     @property
     def n(self) -> int:
@@ -69,6 +73,8 @@ def wall_geometry(request: dict | WallGeometry) -> WallGeometry:
     tangents = vec / np.where(lengths > 0, lengths, 1.0)[:, None]
     normals = np.stack([-tangents[:, 1], tangents[:, 0]], axis=1)
     offsets = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
+    corners = np.concatenate([starts, ends])
+    diagonal = float(np.hypot(*(corners.max(axis=0) - corners.min(axis=0))))
     return WallGeometry(
         starts,
         ends,
@@ -79,6 +85,7 @@ def wall_geometry(request: dict | WallGeometry) -> WallGeometry:
         float(lengths.sum()),
         float(request["friction"]),
         float(request["robot_radius"]),
+        min(float(request["robot_radius"]), diagonal),
     )
 
 
@@ -121,7 +128,7 @@ def _pair_eq0(g: WallGeometry, pl, pm, wl, wm) -> np.ndarray:
     d = np.asarray(pm, dtype=float) - np.asarray(pl, dtype=float)
     wl = np.asarray(wl, dtype=int)
     wm = np.asarray(wm, dtype=int)
-    slack = EQ_SLACK * g.R
+    slack = EQ_SLACK * g.scale
     at_l = g.mu * np.sum(d * g.normals[wl], -1) - np.abs(np.sum(d * g.tangents[wl], -1)) > slack
     at_m = g.mu * np.sum(-d * g.normals[wm], -1) - np.abs(np.sum(-d * g.tangents[wm], -1)) > slack
     return at_l & at_m & (wl != wm)
@@ -240,7 +247,7 @@ def _parse_steps(g: WallGeometry, steps) -> tuple[tuple | None, list[str]]:
 def _check_step_geometry(g, k, f, p, w0, seg) -> list[str]:
     """Points match x(footholds); footholds in segments; segments inside their walls."""
     v = []
-    tol, exact = MATCH_TOL * g.R, EXACT_TOL * g.R
+    tol, exact = MATCH_TOL * g.scale, EXACT_TOL * g.scale
     err = np.abs(p - _points0(g, f, w0)).max()
     if err > tol:
         v.append(f"step {k}: 'points' differ from x(footholds) by {err:.3g}")
@@ -320,7 +327,7 @@ def check_plan(request: dict, plan: dict, min_segment: float = 0.0) -> list[str]
         return v
     F, P, W, M, S = parsed
     K = len(F)
-    tol, exact = MATCH_TOL * g.R, EXACT_TOL * g.R
+    tol, exact = MATCH_TOL * g.scale, EXACT_TOL * g.scale
     start = np.asarray(request["start"], dtype=float)
     target = np.asarray(request["target"], dtype=float)
 
@@ -392,7 +399,7 @@ def _check_segments_kind(g, F, M, S, min_segment: float) -> list[str]:
     """Point segments for limbs not yet moved or past their final move; min width otherwise."""
     v = []
     K = len(F)
-    exact = EXACT_TOL * g.R
+    exact = EXACT_TOL * g.scale
     for a in range(3):
         moves = [k for k in range(1, K) if M[k] == a]
         first = moves[0] if moves else K

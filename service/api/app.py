@@ -14,6 +14,7 @@ from fastapi import Depends, FastAPI
 
 import pcg
 from schemas.http import ErrorResponse, ValidationErrorResponse
+from schemas.limits import TIME_BUDGET_SHARE
 from service.api.auth import BearerTokenGuard
 from service.api.deps import require_token
 from service.api.disk_full import install_disk_full_handlers
@@ -131,7 +132,7 @@ def _executor(settings: Settings) -> Executor:
     return SpawnPool(settings.workers, config, settings.cancel_grace)
 
 
-CERTIFY_SHARE_OF_TIMEOUT = 0.8
+CERTIFY_SHARE_OF_TIMEOUT = TIME_BUDGET_SHARE  # one definition, shared with the CLI
 
 
 def _worker_config(settings: Settings) -> WorkerConfig:

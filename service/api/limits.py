@@ -1,10 +1,14 @@
-"""ASGI middleware that refuses request bodies over a size limit with 413, before parsing."""
+"""ASGI middleware that refuses request bodies over a size limit with 413, before parsing.
+
+The limit and its message are schemas.limits' (``pcg plan`` refuses the same documents)."""
 
 from __future__ import annotations
 
 import json
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from schemas.limits import body_too_large
 
 
 class BodySizeLimit:
@@ -58,7 +62,7 @@ class BodySizeLimit:
         await self.app(scope, replay, send)
 
     def _too_large(self) -> str:
-        return f"request body is larger than the limit of {self.max_bytes} bytes"
+        return body_too_large(self.max_bytes)
 
     @staticmethod
     async def _refuse(send: Send, status: int, detail: str) -> None:

@@ -6,6 +6,7 @@ Exit codes of ``pcg plan``: 0 a gait was found, 3 proven no path, 4 undecided (n
 nor a proof within the budget), 2 invalid request (one line on stderr naming the field and the
 reason), 1 the planner failed (problem too large).
 ``pcg check`` exits 0 only if every design is traversable (or undecided, with --undecided-ok).
+``pcg convert`` writes the request of a DXF drawing (0, or 2 for a drawing it cannot read).
 ``pcg gc`` deletes old finished jobs of a data dir (0, or 2 for an unusable data dir).
 """
 
@@ -15,17 +16,28 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from service.cli import check, gc, plan, serve
+from service.cli import check, convert, gc, plan, serve
 
-COMMANDS = (plan, check, serve, gc)
+COMMANDS = (plan, check, serve, gc, convert)
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pcg", description="PCG foothold planner")
+    parser.add_argument("--version", action="version", version=f"pcg {package_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:
         command.add_parser(sub)
     return parser
+
+
+def package_version() -> str:
+    """The installed package's version (its metadata), or "unknown" when not installed."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("pcg-planner")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def main(argv: Sequence[str] | None = None) -> int:

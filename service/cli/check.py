@@ -10,6 +10,7 @@ from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from service.cad import CadOptions
 from service.cli.common import (
     CERTIFY_CHOICES,
     CERTIFY_HELP,
@@ -24,6 +25,8 @@ from service.cli.common import (
     plan_document,
     verdict,
 )
+from service.cli.convert import add_drawing_arguments, drawing_options
+from service.cli.progress import QUIET_HELP, ProgressLine, progress_wanted
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -37,21 +40,30 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         action="store_true",
         help="accept undecided designs (exit 0; skipped in the JUnit report)",
     )
+    c.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP)
+    add_drawing_arguments(c)
     c.set_defaults(func=cmd_check)
 
 
 def cmd_check(args: argparse.Namespace) -> int:
     names = list(args.files)
     processes = check_processes(args.workers, len(names))
+    cad, show = drawing_options(args), progress_wanted(args.quiet)
     if processes > 1:
         # Designs side by side, each planned in one process; lines keep the files' order.
         from service.local_fanout import process_context
 
-        with ProcessPoolExecutor(processes, mp_context=process_context()) as pool:
-            outcomes = pool.map(check_one, names, [1] * len(names), [args.certify] * len(names))
-            cases = _report(names, outcomes)
+        many = len(names)
+        with (
+            ProgressLine(show, f"{many} designs") as line,
+            ProcessPoolExecutor(processes, mp_context=process_context()) as pool,
+        ):
+            outcomes = pool.map(check_one, names, [1] * many, [args.certify] * many, [cad] * many)
+            cases = _report(names, outcomes, line, count=True)
     else:
-        cases = _report(names, (check_one(name, args.workers, args.certify) for name in names))
+        with ProgressLine(show) as line:
+            planned = (check_one(n, args.workers, args.certify, cad, line) for n in names)
+            cases = _report(names, planned, line)
     if args.junit:
         Path(args.junit).write_bytes(junit_xml(cases, args.undecided_ok))
     accepted = {EXIT_FOUND, EXIT_UNDECIDED} if args.undecided_ok else {EXIT_FOUND}
@@ -67,22 +79,44 @@ def check_processes(workers: int, designs: int) -> int:
     return max(1, min(wanted, designs)) if designs > 1 else 1
 
 
-def check_one(name: str, workers: int, certify: str | None = None) -> Outcome:
-    """Plan one design file for ``pcg check``; the outcome without the bulky pipeline output."""
+def check_one(
+    name: str,
+    workers: int,
+    certify: str | None = None,
+    cad: CadOptions | None = None,
+    line: ProgressLine | None = None,
+) -> Outcome:
+    """Plan one design file for ``pcg check``; the outcome without the bulky pipeline output.
+    ``cad`` says how to read a ``*.dxf`` design; ``line`` shows the planner's progress."""
+    if line is not None:
+        line.relabel(name)
     try:
-        outcome = plan_document(load_request(name, None), workers, certify)
+        document = load_request(name, None, cad)
+        outcome = plan_document(document, workers, certify, None if line is None else line.update)
     except UsageError as exc:
         return Outcome(EXIT_INVALID, error=str(exc))
     outcome.request = outcome.output = None
     return outcome
 
 
-def _report(names: list[str], outcomes: Iterable[Outcome]) -> list[tuple[str, Outcome]]:
+def _report(
+    names: list[str],
+    outcomes: Iterable[Outcome],
+    line: ProgressLine | None = None,
+    count: bool = False,
+) -> list[tuple[str, Outcome]]:
+    """Print each design's line as its outcome comes (out of the progress line's way); with
+    ``count``, the progress line counts the designs done."""
     cases = []
     for name, outcome in zip(names, outcomes, strict=True):
         cases.append((name, outcome))
-        sys.stdout.write(_check_line(name, outcome) + "\n")
-        sys.stdout.flush()
+        if line is None:
+            sys.stdout.write(_check_line(name, outcome) + "\n")
+            sys.stdout.flush()
+        else:
+            line.write(_check_line(name, outcome) + "\n")
+        if line is not None and count:
+            line.update(f"{len(cases)} done", len(cases) / len(names))
     return cases
 
 

@@ -7,9 +7,14 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
+
+from service.cad import CadError, CadOptions, is_drawing, read_request
+
+if TYPE_CHECKING:
+    from pcg.model import ProgressCallback
 
 EXIT_FOUND, EXIT_FAILED, EXIT_INVALID, EXIT_NO_PATH, EXIT_UNDECIDED = 0, 1, 2, 3, 4
 EXIT_OF_STATUS = {"found": EXIT_FOUND, "no_path": EXIT_NO_PATH, "undecided": EXIT_UNDECIDED}
@@ -31,8 +36,11 @@ class Outcome:
     output: Any = None
 
 
-def load_request(path: str | None, example: str | None) -> dict[str, Any]:
-    """The request document from a file, stdin (``-``) or a packaged example."""
+def load_request(
+    path: str | None, example: str | None, cad: CadOptions | None = None
+) -> dict[str, Any]:
+    """The request document from a file, stdin (``-``), a packaged example or a DXF drawing
+    (``*.dxf``: walls from its layer, the rest from its sidecar and ``cad``; service.cad)."""
     from schemas.examples import load_example
 
     if example is not None:
@@ -42,6 +50,11 @@ def load_request(path: str | None, example: str | None) -> dict[str, Any]:
             raise UsageError(str(exc.args[0])) from None
     if path is None:
         raise UsageError("give a REQUEST.json file (or - for stdin) or --example NAME")
+    if is_drawing(path):
+        try:
+            return read_request(Path(path), cad)
+        except CadError as exc:
+            raise UsageError(str(exc)) from None
     try:
         text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")
     except OSError as exc:
@@ -60,11 +73,15 @@ def load_request(path: str | None, example: str | None) -> dict[str, Any]:
 
 
 def plan_document(
-    document: dict[str, Any], workers: int = 0, certify: str | None = None
+    document: dict[str, Any],
+    workers: int = 0,
+    certify: str | None = None,
+    progress: ProgressCallback | None = None,
 ) -> Outcome:
     """Validate and plan one request document (no files written) on ``workers`` processes
     (0: one per CPU, forked only for large tunnels: service.local_fanout); ``certify``
-    overrides the request's field of that name."""
+    overrides the request's field of that name; ``progress(stage, fraction)`` is called as
+    the planner's stages run."""
     from pcg.errors import PCGError
     from schemas.convert import output_to_result, request_to_input
     from schemas.request import PlanRequest
@@ -75,7 +92,7 @@ def plan_document(
     try:
         fields = document if certify is None else {**document, "certify": certify}
         problem = request_to_input(PlanRequest.model_validate(fields), workers=workers)
-        output = plan_locally(problem)
+        output = plan_locally(problem, progress)
     except (ValidationError, PCGError) as exc:
         message = failure_message(exc)
         if is_invalid_request(exc):

@@ -19,31 +19,45 @@ from service.cli.common import (
     plan_document,
     verdict,
 )
+from service.cli.convert import add_drawing_arguments, drawing_options
+from service.cli.progress import QUIET_HELP, ProgressLine, progress_wanted
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("plan", help="plan one request; the plan JSON goes to stdout or -o")
-    p.add_argument("request", nargs="?", metavar="REQUEST.json", help="request file, - for stdin")
-    p.add_argument("--example", metavar="NAME", help="plan a packaged example instead")
+    p.add_argument(
+        "request",
+        nargs="?",
+        metavar="REQUEST.json",
+        help="request file, - for stdin, or a DXF drawing (DESIGN.dxf: see pcg convert)",
+    )
+    p.add_argument("--example", metavar="NAME", help=f"plan a packaged example: {_examples()}")
     p.add_argument("-o", "--output", metavar="PLAN.json")
     p.add_argument("--mcap", metavar="PLAN.mcap", help="also write the MCAP archive")
     p.add_argument("--svg", metavar="PLAN.svg", help="also draw the plan")
     p.add_argument("--indent", type=int, default=None, help="pretty-print the JSON")
     p.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
     p.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
+    p.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP)
+    add_drawing_arguments(p)
     p.set_defaults(func=cmd_plan)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
     try:
-        document = load_request(args.request, args.example)
+        document = load_request(args.request, args.example, drawing_options(args))
     except UsageError as exc:
         return fail(EXIT_INVALID, str(exc))
-    outcome = plan_document(document, args.workers, args.certify)
+    label = args.request or args.example
+    with ProgressLine(progress_wanted(args.quiet), label) as line:
+        outcome = plan_document(document, args.workers, args.certify, line.update)
     if outcome.result is None:
         return fail(outcome.code, outcome.error)
     if outcome.code != EXIT_FOUND:
         sys.stderr.write(f"pcg plan: {verdict(outcome.result)}\n")
+        diagnosis = (outcome.result.get("diagnosis") or {}).get("message")
+        if diagnosis and sys.stderr.isatty():  # for people; scripts get the one line
+            sys.stderr.write(f"pcg plan: diagnosis: {diagnosis}\n")
     text = json.dumps(outcome.result, indent=args.indent, allow_nan=False)
     if args.output:
         Path(args.output).write_text(text + "\n", encoding="utf-8")
@@ -59,3 +73,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
         Path(args.svg).write_text(render_plan_svg(document, outcome.result), encoding="utf-8")
     return outcome.code
+
+
+def _examples() -> str:
+    from schemas.examples import example_names
+
+    return ", ".join(example_names())

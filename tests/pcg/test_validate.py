@@ -65,7 +65,7 @@ def test_malformed_wall_array():
 def test_non_finite_coordinate(wall, value):
     walls = WALLS.copy()
     walls[wall, 1, 0] = value
-    rejects(InvalidRequest, f"tunnel.walls[{wall}]", "finite", walls=walls)
+    rejects(InvalidRequest, f"tunnel.walls[{wall}].end[0]", "finite", walls=walls)
 
 
 def test_zero_length_wall():

@@ -1,0 +1,136 @@
+"""The limits a plan request must respect, defined once for the CLI and the HTTP service.
+
+Two kinds (docs/contract.md has them in one table):
+
+- Magnitudes, fixed by what float64 geometry resolves (their reasons are in
+  :mod:`pcg.validate`): wall coordinates, ``robot_radius`` and ``friction`` have upper bounds in
+  the request's schema (``schemas.request``, 422 naming the exact field), and the planner's own
+  input checks (``pcg.validate``) refuse the same values and the relative ones (the length scale
+  against the tunnel's extent) whoever calls it.
+- Deployment limits: sizes and budgets (:class:`RequestLimits`). :data:`DEFAULT_LIMITS` holds the
+  defaults; ``pcg plan`` and ``pcg check`` apply them as they are, the service's ``PCG_*``
+  settings (``service.settings``) start from the same constants and may change them.
+
+Importing this module loads neither FastAPI nor a solver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pcg.errors import InvalidRequest
+from pcg.model import PlanOptions
+from pcg.tunnel import MAX_COORDINATE
+from pcg.validate import MAX_FRICTION, MAX_ROBOT_RADIUS, MIN_LENGTH_SCALE, MIN_SCALE_FRACTION
+from schemas.request import PlanRequest
+
+__all__ = [
+    "DEFAULT_LIMITS",
+    "JOB_TIMEOUT",
+    "MAX_BODY_BYTES",
+    "MAX_COORDINATE",
+    "MAX_CUBES_PER_CELL",
+    "MAX_FRICTION",
+    "MAX_ROBOT_RADIUS",
+    "MAX_WALLS",
+    "MIN_LENGTH_SCALE",
+    "MIN_SCALE_FRACTION",
+    "TIME_BUDGET_SHARE",
+    "RequestLimits",
+    "body_too_large",
+    "check_body_size",
+    "check_limits",
+    "plan_options",
+]
+
+MAX_BODY_BYTES = 1_048_576
+"""Largest request document in bytes (HTTP: 413; CLI: exit 2)."""
+MAX_WALLS = 256
+"""Most walls in ``tunnel.walls``."""
+MAX_CUBES_PER_CELL = 64
+"""Largest integer ``cubes_per_cell`` (the paper's p); ``"auto"`` is always allowed."""
+JOB_TIMEOUT = 600.0
+"""Wall-clock seconds a service job may run (``PCG_JOB_TIMEOUT``)."""
+TIME_BUDGET_SHARE = 0.8
+"""The planner's time budget is this share of the job timeout: certification stops refining in
+time for the plan to finish within the job's limit."""
+
+
+@dataclass(frozen=True)
+class RequestLimits:
+    """Size limits and budgets a deployment puts on requests (None: unlimited, or the planner's
+    own default for the PlanOptions fields).
+
+    max_body_bytes : largest request document; max_walls : most walls in ``tunnel.walls``;
+    max_cubes_per_cell : largest integer ``cubes_per_cell``; max_subcubes, max_grid_boxes,
+    max_states, time_budget : passed to :class:`pcg.model.PlanOptions` (seconds for the budget).
+    """
+
+    max_body_bytes: int | None = None
+    max_walls: int | None = None
+    max_cubes_per_cell: int | None = None
+    max_subcubes: int | None = None
+    max_grid_boxes: int | None = None
+    max_states: int | None = None
+    time_budget: float | None = None
+
+
+DEFAULT_LIMITS = RequestLimits(
+    max_body_bytes=MAX_BODY_BYTES,
+    max_walls=MAX_WALLS,
+    max_cubes_per_cell=MAX_CUBES_PER_CELL,
+    max_subcubes=PlanOptions.max_subcubes,
+    max_grid_boxes=PlanOptions.max_grid_boxes,
+    max_states=PlanOptions.max_states,
+    time_budget=TIME_BUDGET_SHARE * JOB_TIMEOUT,
+)
+"""What ``pcg plan`` and ``pcg check`` enforce, and the service by default."""
+
+
+def body_too_large(max_bytes: int) -> str:
+    """The reason given for a request document over ``max_bytes`` (HTTP 413 and the CLI)."""
+    return f"request body is larger than the limit of {max_bytes} bytes"
+
+
+def check_body_size(size: int, limits: RequestLimits) -> None:
+    """Raise :class:`InvalidRequest` (field ``request``) when a document of ``size`` bytes is
+    over ``limits.max_body_bytes``."""
+    if limits.max_body_bytes is not None and size > limits.max_body_bytes:
+        raise InvalidRequest(
+            "request", f"{body_too_large(limits.max_body_bytes)}, got {size} bytes"
+        )
+
+
+def check_limits(req: PlanRequest, limits: RequestLimits) -> None:
+    """Raise :class:`InvalidRequest` naming the field when ``req`` exceeds ``limits``."""
+    n_walls = len(req.tunnel.walls)
+    if limits.max_walls is not None and n_walls > limits.max_walls:
+        raise InvalidRequest(
+            "tunnel.walls", f"at most {limits.max_walls} walls are allowed, got {n_walls}"
+        )
+    p = req.cubes_per_cell
+    if (
+        isinstance(p, int)
+        and limits.max_cubes_per_cell is not None
+        and p > limits.max_cubes_per_cell
+    ):
+        raise InvalidRequest(
+            "cubes_per_cell",
+            f"at most {limits.max_cubes_per_cell} cubes per cell are allowed, got {p}; "
+            'use "auto" to let the planner choose',
+        )
+
+
+def plan_options(req: PlanRequest, limits: RequestLimits, workers: int) -> PlanOptions:
+    """The planner's options for ``req`` under ``limits`` (unset budgets keep the defaults)."""
+    defaults = PlanOptions()
+    return PlanOptions(
+        min_segment_fraction=req.min_segment_fraction,
+        arrangement=req.arrangement,
+        certify=req.certify,
+        max_subcubes=limits.max_subcubes or defaults.max_subcubes,
+        max_grid_boxes=limits.max_grid_boxes or defaults.max_grid_boxes,
+        max_states=limits.max_states or defaults.max_states,
+        time_budget=limits.time_budget,
+        workers=workers,
+    )
