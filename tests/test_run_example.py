@@ -5,6 +5,7 @@ the script's status)."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -30,3 +31,7 @@ def test_run_example_plans_through_the_service_and_exits_0():
     assert_valid_plan(load_example("straight"), plan)
     for name in ("straight.svg", "straight.html", "straight.mcap"):
         assert (out / name).stat().st_size > 0
+    # The saved page works as saved: every picture it loads is a file beside it.
+    sources = re.findall(r'<img[^>]*\ssrc="([^"]+)"', (out / "straight.html").read_text())
+    assert sources == ["straight.svg"]
+    assert all((out / src).is_file() for src in sources)
