@@ -61,6 +61,7 @@ def load_request(
         raise UsageError(f"cannot read {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise UsageError(f"{path} is not UTF-8 text") from None
+    check_document_size(len(text.encode("utf-8")))
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -70,6 +71,17 @@ def load_request(
     if not isinstance(data, dict):
         raise UsageError("the request must be a JSON object")
     return data
+
+
+def check_document_size(size: int) -> None:
+    """Refuse a request document over the service's body limit (schemas.limits)."""
+    from pcg.errors import InvalidRequest
+    from schemas.limits import DEFAULT_LIMITS, check_body_size
+
+    try:
+        check_body_size(size, DEFAULT_LIMITS)
+    except InvalidRequest as exc:
+        raise UsageError(f"invalid request: {exc.field}: {exc.reason}") from None
 
 
 def plan_document(
@@ -83,7 +95,9 @@ def plan_document(
     overrides the request's field of that name; ``progress(stage, fraction)`` is called as
     the planner's stages run."""
     from pcg.errors import PCGError
+    from pcg.validate import validate
     from schemas.convert import output_to_result, request_to_input
+    from schemas.limits import DEFAULT_LIMITS
     from schemas.request import PlanRequest
     from service.failures import failure_message, is_invalid_request
     from service.local_fanout import plan_locally
@@ -91,7 +105,9 @@ def plan_document(
     started = time.perf_counter()
     try:
         fields = document if certify is None else {**document, "certify": certify}
-        problem = request_to_input(PlanRequest.model_validate(fields), workers=workers)
+        # The service's limits (schemas.limits), so the CLI refuses what POST /v1/jobs refuses.
+        problem = request_to_input(PlanRequest.model_validate(fields), DEFAULT_LIMITS, workers)
+        validate(problem)  # as the service's precheck: refused before the solvers are loaded
         output = plan_locally(problem, progress)
     except (ValidationError, PCGError) as exc:
         message = failure_message(exc)
