@@ -21,12 +21,14 @@ from service.cli.common import (
     WORKERS_HELP,
     Outcome,
     UsageError,
+    fail,
     load_request,
     plan_document,
     verdict,
 )
 from service.cli.convert import add_drawing_arguments, drawing_options
 from service.cli.progress import QUIET_HELP, ProgressLine, progress_wanted
+from service.cli.remote import add_server_arguments, check_remotely, open_client
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -42,6 +44,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     )
     c.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP)
     add_drawing_arguments(c)
+    add_server_arguments(c)
     c.set_defaults(func=cmd_check)
 
 
@@ -49,7 +52,14 @@ def cmd_check(args: argparse.Namespace) -> int:
     names = list(args.files)
     processes = check_processes(args.workers, len(names))
     cad, show = drawing_options(args), progress_wanted(args.quiet)
-    if processes > 1:
+    if args.server:
+        try:
+            client = open_client(args, "pcg check")
+        except UsageError as exc:
+            return fail(EXIT_INVALID, str(exc))
+        with client:
+            cases = _report(names, check_remotely(client, names, args, cad))
+    elif processes > 1:
         # Designs side by side, each planned in one process; lines keep the files' order.
         from service.local_fanout import process_context
 

@@ -21,6 +21,7 @@ from service.cli.common import (
 )
 from service.cli.convert import add_drawing_arguments, drawing_options
 from service.cli.progress import QUIET_HELP, ProgressLine, progress_wanted
+from service.cli.remote import add_server_arguments, open_client, plan_remotely
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -40,6 +41,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
     p.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP)
     add_drawing_arguments(p)
+    add_server_arguments(p)
     p.set_defaults(func=cmd_plan)
 
 
@@ -48,9 +50,17 @@ def cmd_plan(args: argparse.Namespace) -> int:
         document = load_request(args.request, args.example, drawing_options(args))
     except UsageError as exc:
         return fail(EXIT_INVALID, str(exc))
-    label = args.request or args.example
-    with ProgressLine(progress_wanted(args.quiet), label) as line:
-        outcome = plan_document(document, args.workers, args.certify, line.update)
+    if args.server:
+        try:
+            client = open_client(args, "pcg plan")
+        except UsageError as exc:
+            return fail(EXIT_INVALID, str(exc))
+        with client:  # downloads --mcap and --svg too
+            outcome = plan_remotely(client, document, args)
+    else:
+        label = args.request or args.example
+        with ProgressLine(progress_wanted(args.quiet), label) as line:
+            outcome = plan_document(document, args.workers, args.certify, line.update)
     if outcome.result is None:
         return fail(outcome.code, outcome.error)
     if outcome.code != EXIT_FOUND:
@@ -63,12 +73,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
         Path(args.output).write_text(text + "\n", encoding="utf-8")
     else:
         sys.stdout.write(text + "\n")
-    if args.mcap:
+    if args.mcap and not args.server:
         from service.archive.writer import write_archive
 
         meta = {"written_by": "pcg plan", "planning_seconds": f"{outcome.seconds:.3f}"}
         write_archive(Path(args.mcap), document, outcome.output, outcome.result, meta)
-    if args.svg:
+    if args.svg and not args.server:
         from service.archive.svg import render_plan_svg
 
         Path(args.svg).write_text(render_plan_svg(document, outcome.result), encoding="utf-8")
