@@ -26,9 +26,10 @@ SQLITE_MAX_INTEGER = 2**63 - 1
 _json = {"Content-Type": "application/json"}
 
 
-def _start(root: Path, wait_for_worker: bool = True, **settings: Any) -> Server:
+def _start(root: Path, **settings: Any) -> Server:
+    """Ready once it answers: its worker starts meanwhile (``job_id`` waits for a plan)."""
     server = Server(root / "data", root / "server.log", workers=1, **settings)
-    return server.start(ready=None if wait_for_worker else lambda health: True)
+    return server.start(ready=lambda health: True)
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +44,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
 
 @pytest.fixture(scope="module")
 def secured(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    # Plans nothing: it need not wait for its worker.
-    srv = _start(tmp_path_factory.mktemp("secured"), wait_for_worker=False, api_token=TOKEN)
+    srv = _start(tmp_path_factory.mktemp("secured"), api_token=TOKEN)
     try:
         yield srv
     finally:
