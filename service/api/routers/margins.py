@@ -1,0 +1,220 @@
+"""``/v1/margins``: design margins, run as ordinary plan jobs (one per probe) in the job queue.
+
+``POST /v1/margins`` checks the margin request (its base plan request as ``POST /v1/jobs``
+would: schema, deployment limits, the precheck), commits the margin and answers 202; the
+:class:`~service.jobs.margins.MarginCoordinator` (started with this router's lifespan) submits
+its probes round by round and builds the report.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from datetime import UTC, datetime
+from typing import Annotated, Any
+from uuid import UUID
+
+from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request, Response
+
+from pcg.errors import InvalidRequest
+from pcg.validate import validate
+from schemas.convert import request_to_input
+from schemas.http import ErrorResponse, ValidationErrorResponse
+from schemas.jobs import JobStatus
+from schemas.margin import MarginReport, MarginRequest
+from schemas.margin_api import Margin, MarginLinks, MarginProbeLinks, MarginProbeState
+from service.api.deps import SchedulerDep, SettingsDep, StoreDep
+from service.jobs.margins import MarginCoordinator, probe_answer
+from service.jobs.store import JobStore, MarginRecord
+from service.settings import Settings
+
+PLOT_FILE = "plot.svg"
+
+
+@asynccontextmanager
+async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """Runs inside the app's own lifespan (FastAPI merges an included router's), so the store
+    and scheduler exist; the coordinator stops before they do."""
+    settings: Settings = app.state.settings
+    coordinator = MarginCoordinator(
+        app.state.store,
+        settings.data_dir.resolve() / "jobs",
+        settings.limits,
+        settings.max_queue,
+        app.state.scheduler.notify,
+    )
+    app.state.margins = coordinator
+    coordinator.start()
+    try:
+        yield
+    finally:
+        coordinator.stop()
+
+
+router = APIRouter(prefix="/v1/margins", tags=["margins"], lifespan=lifespan)
+
+
+def _coordinator(request: Request) -> MarginCoordinator:
+    coordinator: MarginCoordinator = request.app.state.margins
+    return coordinator
+
+
+CoordinatorDep = Annotated[MarginCoordinator, Depends(_coordinator)]
+
+Responses = dict[int | str, dict[str, Any]]
+_NOT_FOUND: Responses = {404: {"model": ErrorResponse, "description": "No margin with this id."}}
+
+
+@router.post(
+    "",
+    status_code=202,
+    summary="Submit a design margin",
+    response_description="The margin, queued; its URL is in the Location header.",
+    responses={
+        202: {
+            "headers": {
+                "Location": {"description": "/v1/margins/{id}", "schema": {"type": "string"}}
+            }
+        },
+        400: {"model": ErrorResponse, "description": "Unreadable body (not UTF-8 text)."},
+        413: {"model": ErrorResponse, "description": "Body over the size limit."},
+        422: {"model": ValidationErrorResponse, "description": "Invalid margin request."},
+        429: {
+            "model": ErrorResponse,
+            "description": "The job queue is full.",
+            "headers": {"Retry-After": {"description": "Seconds.", "schema": {"type": "integer"}}},
+        },
+    },
+)
+def submit_margin(
+    margin_request: MarginRequest,
+    response: Response,
+    store: StoreDep,
+    scheduler: SchedulerDep,
+    settings: SettingsDep,
+    coordinator: CoordinatorDep,
+) -> Margin:
+    try:
+        problem = request_to_input(margin_request.request, settings.limits)
+        if settings.precheck:
+            validate(problem)
+    except InvalidRequest as exc:
+        # The base request is a field of the body: name it as such (request.start, ...).
+        raise type(exc)(f"request.{exc.field}", exc.reason) from None
+    if store.counts()["queued"] >= settings.max_queue:
+        raise HTTPException(
+            status_code=429,
+            detail=f"the queue is full ({settings.max_queue} jobs waiting); retry later",
+            headers={"Retry-After": str(settings.retry_after)},
+        )
+    low, high = margin_request.resolved_range()
+    record = store.create_margin(
+        json.dumps(margin_request.model_dump(mode="json", exclude_unset=True)),
+        low,
+        high,
+        margin_request.resolved_precision(),
+        margin_request.levels,
+        _parallel(settings, scheduler),
+    )
+    coordinator.notify()
+    response.headers["Location"] = f"/v1/margins/{record.id}"
+    return margin_view(store, record)
+
+
+@router.get("/{margin_id}", summary="A margin's state, probes and report", responses=_NOT_FOUND)
+def get_margin(margin_id: UUID, store: StoreDep) -> Margin:
+    return margin_view(store, _find(store, margin_id))
+
+
+@router.post(
+    "/{margin_id}/cancel",
+    summary="Cancel a margin and its queued or running probe jobs",
+    responses={
+        **_NOT_FOUND,
+        409: {"model": ErrorResponse, "description": "The margin had already finished."},
+    },
+)
+def cancel_margin(margin_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> Margin:
+    record, before = store.cancel_margin(str(margin_id))
+    if record is None:
+        raise HTTPException(status_code=404, detail=f"no margin with id {margin_id}")
+    if before in (JobStatus.succeeded, JobStatus.failed):
+        raise HTTPException(status_code=409, detail=f"the margin has already {before.value}")
+    scheduler.notify()  # the workers of its running probe jobs are stopped within a tick
+    return margin_view(store, record)
+
+
+# --- helpers ------------------------------------------------------------------------------
+
+
+def margin_view(store: JobStore, record: MarginRecord) -> Margin:
+    """The API view of a stored margin and its probes so far."""
+    spec = MarginRequest.model_validate_json(record.request)
+    base = f"/v1/margins/{record.id}"
+    probes = []
+    for probe in store.margin_probes(record.id):
+        answer = probe_answer(store, probe)
+        job = answer.job
+        links = None
+        if probe.job_id is not None:
+            job_url = f"/v1/jobs/{probe.job_id}"
+            links = MarginProbeLinks(
+                job=job_url, plan=f"{job_url}/plan", archive=f"{job_url}/archive.mcap"
+            )
+        probes.append(
+            MarginProbeState(
+                value=probe.value,
+                round=probe.round,
+                job_id=UUID(probe.job_id) if probe.job_id else None,
+                job_status=job.status if job else None,
+                answer=answer.answer,
+                exchanges=job.exchanges if job and answer.answer == "found" else None,
+                reason=answer.reason,
+                links=links,
+            )
+        )
+    report = None
+    if record.status == JobStatus.succeeded and record.report is not None:
+        report = MarginReport.model_validate_json(record.report)
+    return Margin(
+        id=UUID(record.id),
+        status=record.status,
+        vary=spec.vary,
+        range=(record.low, record.high),
+        precision=record.precision,
+        levels=record.levels,
+        parallel=record.parallel,
+        created_at=_time(record.created_at),
+        started_at=_time(record.started_at) if record.started_at else None,
+        finished_at=_time(record.finished_at) if record.finished_at else None,
+        error=record.error,
+        probes=probes,
+        report=report,
+        links=MarginLinks(self=base, cancel=f"{base}/cancel", plot=f"{base}/plot.svg"),
+    )
+
+
+def _parallel(settings: Settings, scheduler: SchedulerDep) -> int:
+    """Probes per round: the local pool's size, or the Dask cluster's workers right now."""
+    if not settings.uses_dask:
+        return settings.workers
+    return max(1, sum(1 for w in scheduler.executor.workers() if w.alive))
+
+
+def _find(store: JobStore, margin_id: UUID) -> MarginRecord:
+    record = store.get_margin(str(margin_id))
+    if record is None:
+        raise HTTPException(status_code=404, detail=f"no margin with id {margin_id}")
+    return record
+
+
+def _not_ready(record: MarginRecord) -> str:
+    if not record.status.finished:
+        return f"the margin is {record.status.value}; its plot is available once it has succeeded"
+    reason = f": {record.error}" if record.error else ""
+    return f"the margin {record.status.value}{reason}; it has no plot"
+
+
+def _time(seconds: float) -> datetime:
+    return datetime.fromtimestamp(seconds, tz=UTC)

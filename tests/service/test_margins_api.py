@@ -1,0 +1,236 @@
+"""``/v1/margins`` on a real ``pcg serve``: probes are plan jobs, the report agrees with their
+plans, bad input is a 422 naming the field, cancel stops the probes, a restart resumes.
+
+The tunnel is a short opening cone: an entry 40 wide, both walls tilted by 30 degrees over a
+length of 50, an exit 97.7 wide. A braced pair across the cone needs mu > tan 30 = 0.577, so
+the planner proves no path at mu 0.4 and 0.525 and finds a 6-exchange gait at 0.7. Probes just
+above the threshold are slow (long gaits), so the margins here probe away from it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import Server, wait_until
+from plan_checker import assert_valid_plan
+
+pytestmark = pytest.mark.timeout(600)
+
+LOADED = 120.0
+"""Generous bound on what takes seconds alone (a worker's start-up, a few small plans)."""
+TOKEN = "margin-test-token"
+
+CONE = {
+    "tunnel": {
+        "walls": [
+            {"start": [20.0, 0.0], "end": [20.0, 20.0]},
+            {"start": [20.0, 20.0], "end": [48.868, 70.0]},
+            {"start": [48.868, 70.0], "end": [48.868, 90.0]},
+            {"start": [-48.868, 90.0], "end": [-48.868, 70.0]},
+            {"start": [-48.868, 70.0], "end": [-20.0, 20.0]},
+            {"start": [-20.0, 20.0], "end": [-20.0, 0.0]},
+        ]
+    },
+    "friction": 0.7,
+    "robot_radius": 60.0,
+    "start": [192.47, 1.0, 3.0],
+    "target": [98.74, 94.74, 96.74],
+}
+
+MARGIN = {"request": CONE, "vary": "friction", "range": [0.4, 0.7], "precision": 0.25, "levels": 2}
+"""Round 0 probes 0.4 (a proof) and 0.7 (a gait) side by side, round 1 bisects at 0.525 (a
+proof; on the grid of precision / 4), and 0.525-0.7 is within the precision."""
+
+FINISHED = {"succeeded", "failed", "canceled"}
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    """One server for the module: two workers, a token, a walls limit of 8."""
+    root = tmp_path_factory.mktemp("margins")
+    srv = Server(root / "data", root / "server.log", api_token=TOKEN, max_walls=8)
+    srv.start()
+    yield srv
+    try:
+        srv.stop()
+    finally:
+        srv.client.close()
+
+
+def submit(server: Server, body: dict[str, Any]) -> dict[str, Any]:
+    resp = server.client.post("/v1/margins", json=body)
+    assert resp.status_code == 202, resp.text
+    margin: dict[str, Any] = resp.json()
+    assert resp.headers["location"] == f"/v1/margins/{margin['id']}"
+    return margin
+
+
+def margin_of(server: Server, margin_id: str) -> dict[str, Any]:
+    resp = server.client.get(f"/v1/margins/{margin_id}")
+    assert resp.status_code == 200, resp.text
+    margin: dict[str, Any] = resp.json()
+    return margin
+
+
+def wait_margin(server: Server, margin_id: str, until: Any = None) -> dict[str, Any]:
+    until = until or (lambda m: m["status"] in FINISHED)
+    return wait_until(
+        lambda: (m := margin_of(server, margin_id)) and until(m) and m,
+        2 * LOADED,
+        f"margin {margin_id}:\n{server.log()}",
+        interval=0.1,
+    )
+
+
+def outcome(report: dict[str, Any]) -> dict[str, Any]:
+    """What must not depend on timing: the probes' answers, ranges, thresholds and message."""
+    probes = [(p["value"], p["status"], p["exchanges"], p["lower_bound"]) for p in report["probes"]]
+    return {k: report[k] for k in ("ranges", "thresholds", "message")} | {"probes": probes}
+
+
+_first_report: dict[str, Any] = {}
+
+
+def test_report_agrees_with_the_probes_plans(server: Server) -> None:
+    started = time.monotonic()
+    margin = submit(server, MARGIN)
+    assert margin["status"] == "queued" and margin["parallel"] == 2
+    assert margin["range"] == [0.4, 0.7] and margin["precision"] == 0.25
+    done = wait_margin(server, margin["id"])
+    print(f"\nmargin: {len(done['probes'])} probes, {time.monotonic() - started:.1f} s")
+    assert done["status"] == "succeeded", done
+    report = done["report"]
+    _first_report.update(report)
+
+    values = [p["value"] for p in report["probes"]]
+    assert values == sorted(values) == [p["value"] for p in sorted(done["probes"], key=_value)]
+    states = {p["value"]: p for p in done["probes"]}
+    for probe in report["probes"]:
+        state = states[probe["value"]]
+        assert probe["job_id"] == state["job_id"] and state["job_status"] == "succeeded"
+        assert state["answer"] == probe["status"]
+        job = server.job(probe["job_id"])  # an ordinary plan job
+        assert job["result"]["status"] == probe["status"]
+        plan = server.client.get(state["links"]["plan"]).json()
+        assert plan["status"] == probe["status"] and plan["exchanges"] == probe["exchanges"]
+        probe_request = {**CONE, "friction": probe["value"]}
+        if probe["status"] == "found":
+            assert_valid_plan(probe_request, plan)
+            assert plan["certificate"]["lower_bound"] == probe["lower_bound"]
+        elif probe["status"] == "no_path":
+            assert plan["proof"]["kind"] == "disconnected"
+            assert probe["reached_walls"] == plan["proof"]["reached_walls"]
+        archive = server.client.get(state["links"]["archive"])
+        assert archive.status_code == 200 and archive.content.startswith(b"\x89MCAP")
+
+    by_value = {p["value"]: p["status"] for p in report["probes"]}
+    assert by_value == {0.4: "no_path", 0.525: "no_path", 0.7: "found"}
+    assert [p["round"] for p in done["probes"]] == [0, 0, 1]
+    assert report["thresholds"] == [[0.525, 0.7]]
+    ranges = report["ranges"]
+    assert ranges[0]["low"] == 0.4 and ranges[-1]["high"] == 0.7
+    assert all(a["high"] == b["low"] for a, b in zip(ranges, ranges[1:], strict=False))
+    named = {"found": "traversable", "no_path": "impassable"}
+    for probe in report["probes"]:  # no range contradicts a probe's certified answer
+        for r in ranges:
+            if r["low"] <= probe["value"] <= r["high"]:
+                assert r["status"] in ("undecided", named[probe["status"]]), (probe, r)
+    assert server.client.post(f"/v1/margins/{margin['id']}/cancel").status_code == 409
+
+
+def _value(probe: dict[str, Any]) -> float:
+    return float(probe["value"])
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"range": [0.8, 0.5]}, "range"),
+        ({"range": [0.5, 0.5]}, "range"),
+        ({"range": [-0.1, 0.5]}, "range"),
+        ({"precision": 0.0}, "precision"),
+        ({"precision": 0.5}, "precision"),  # wider than the range
+        ({"vary": "walls"}, "vary"),
+        ({"levels": 1}, "levels"),
+        ({"request": {**CONE, "friction": -1}}, "request.friction"),
+        ({"request": {**CONE, "start": [192.47, 1.0, 150.0]}}, "request.start"),
+        ({"request": {**CONE, "tunnel": {"walls": CONE["tunnel"]["walls"] * 2}}}, "request.tunnel"),
+    ],
+)
+def test_bad_margin_requests_are_422_naming_the_field(
+    server: Server, change: dict[str, Any], field: str
+) -> None:
+    resp = server.client.post("/v1/margins", json={**MARGIN, **change})
+    assert resp.status_code == 422, resp.text
+    fields = [item["field"] for item in resp.json()["detail"]]
+    assert any(f == field or f.startswith(f"{field}.") for f in fields), (fields, field)
+
+
+def test_token_and_body_size_as_for_jobs(server: Server) -> None:
+    bare = server.client.post("/v1/margins", json=MARGIN, headers={"Authorization": "Bearer wrong"})
+    assert bare.status_code == 401
+    huge = {**MARGIN, "request": {**CONE, "pad": "x" * 2_000_000}}
+    assert server.client.post("/v1/margins", json=huge).status_code == 413
+    missing = "00000000-0000-4000-8000-000000000000"
+    assert server.client.get(f"/v1/margins/{missing}").status_code == 404
+    assert server.client.post(f"/v1/margins/{missing}/cancel").status_code == 404
+
+
+def test_cancel_stops_the_margin_and_its_probe_jobs(server: Server) -> None:
+    # Near the threshold: long gaits, so its probes are still running when canceled.
+    margin = submit(server, {**MARGIN, "range": [0.6, 0.64], "precision": 0.01, "levels": 2})
+    running = wait_margin(
+        server, margin["id"], lambda m: any(p["job_status"] == "running" for p in m["probes"])
+    )
+    resp = server.client.post(f"/v1/margins/{margin['id']}/cancel")
+    assert resp.status_code == 200 and resp.json()["status"] == "canceled"
+    job_ids = [p["job_id"] for p in running["probes"] if p["job_id"]]
+    for job_id in job_ids:
+        job = server.wait(job_id, timeout=LOADED)
+        assert job["status"] == "canceled", job
+    wait_until(
+        lambda: server.client.get("/healthz").json()["workers"]["busy"] == 0,
+        LOADED,
+        "the canceled probes' workers to be free",
+    )
+    time.sleep(0.5)  # a coordinator tick or two: no new round for a canceled margin
+    after = margin_of(server, margin["id"])
+    assert after["status"] == "canceled" and after["report"] is None
+    assert [p["job_id"] for p in after["probes"] if p["job_id"]] == job_ids
+    again = server.client.post(f"/v1/margins/{margin['id']}/cancel")
+    assert again.status_code == 200 and again.json()["status"] == "canceled"
+
+
+def test_sigkill_mid_margin_then_restart_gives_the_same_report(
+    server: Server, tmp_path: Path
+) -> None:
+    if not _first_report:
+        pytest.skip("needs the uninterrupted report of test_report_agrees_with_the_probes_plans")
+    data_dir = tmp_path / "data"
+    first = Server(data_dir, tmp_path / "first.log").start()
+    try:
+        margin = submit(first, MARGIN)
+        # Kill once one probe has an answer and another one is still planning.
+        wait_margin(
+            first,
+            margin["id"],
+            lambda m: (
+                any(p["answer"] for p in m["probes"])
+                and any(p["job_status"] in ("queued", "running") for p in m["probes"])
+            ),
+        )
+        first.kill()
+    finally:
+        first.client.close()
+    again = Server(data_dir, tmp_path / "again.log").start()
+    try:
+        done = wait_margin(again, margin["id"])
+        assert done["status"] == "succeeded", done
+        assert outcome(done["report"]) == outcome(_first_report)
+    finally:
+        again.stop()
+        again.client.close()
