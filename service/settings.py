@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -79,6 +80,9 @@ class Settings(BaseSettings):
     shutdown_timeout: float = Field(default=5.0, gt=0)
     page_size: int = Field(default=20, ge=1, le=1000)
     log_level: str = "info"
+    log_format: Literal["text", "json"] = Field(
+        default="text", description="Log lines as text or one JSON object per line."
+    )
     # Disk and retention (sizes take K/M/G suffixes, ages s/m/h/d/w, e.g. "256M", "7d").
     min_free_bytes: int = Field(
         default=256 * 1024 * 1024,

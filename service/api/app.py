@@ -22,13 +22,14 @@ from service.api.docs import install_docs
 from service.api.errors import install_error_handlers
 from service.api.head import HeadAsGet
 from service.api.limits import BodySizeLimit
-from service.api.routers import health, jobs, views, workers
+from service.api.routers import health, jobs, metrics, views, workers
 from service.datadir import open_data_dir
 from service.executors.local import Executor, SpawnPool
 from service.executors.worker import WorkerConfig
 from service.jobs.retention import Policy, Sweeper, tidy_at_startup
 from service.jobs.scheduler import Scheduler
 from service.jobs.store import JobStore
+from service.logs import JobLogContext
 from service.settings import Settings
 
 log = logging.getLogger(__name__)
@@ -100,6 +101,7 @@ def create_app(settings: Settings | None = None, opened_store: JobStore | None =
     if settings.token is not None:
         app.add_middleware(BearerTokenGuard, token=settings.token)
     app.add_middleware(HeadAsGet)
+    app.add_middleware(JobLogContext)  # outermost: its job id reaches uvicorn's access line
 
     guard = [Depends(require_token)] if secured else []
     denied: dict[int | str, dict[str, Any]] = (
@@ -114,6 +116,7 @@ def create_app(settings: Settings | None = None, opened_store: JobStore | None =
     app.include_router(jobs.router, dependencies=guard, responses={**denied, **invalid})
     app.include_router(views.router, dependencies=guard, responses={**denied, **invalid})
     app.include_router(workers.router, dependencies=guard, responses=denied)
+    app.include_router(metrics.router, dependencies=guard, responses=denied)
     install_docs(app, OPENAPI_URL)
     return app
 
@@ -141,6 +144,7 @@ def _worker_config(settings: Settings) -> WorkerConfig:
         progress_interval=settings.progress_interval,
         memory_mb=settings.worker_memory_mb,
         log_level=settings.log_level,
+        log_format=settings.log_format,
         # Certification stops refining in time for the plan to finish within the job's limit.
         time_budget=CERTIFY_SHARE_OF_TIMEOUT * settings.job_timeout,
     )

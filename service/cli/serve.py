@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import logging
 from pathlib import Path
 
 from pydantic import ValidationError
@@ -30,9 +29,11 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
+    from uvicorn.config import LOGGING_CONFIG
 
     from service.api.app import create_app
     from service.datadir import DataDirUnusable, open_data_dir
+    from service.logs import configure_logging
     from service.settings import Settings
 
     overrides = {
@@ -61,14 +62,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
         store = open_data_dir(settings.data_dir.resolve())
     except DataDirUnusable as exc:
         return fail(EXIT_INVALID, f"pcg serve: {exc}")
-    logging.basicConfig(
-        level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
-    )
+    configure_logging(settings.log_level, settings.log_format)
     uvicorn.run(
         create_app(settings, opened_store=store),
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level.lower(),
+        # JSON: uvicorn's own lines (access log included) go through our handler.
+        log_config=None if settings.log_format == "json" else LOGGING_CONFIG,
         timeout_graceful_shutdown=int(settings.shutdown_timeout),
     )
     return 0

@@ -351,7 +351,8 @@ class SpawnPool(Executor):
         code = slot.process.exitcode
         pid = slot.process.pid
         reason = _describe_exit(code)
-        log.warning("worker pid %s died (%s)", pid, reason)
+        job_id = slot.task.job_id if slot.task else None
+        log.warning("worker pid %s died (%s)", pid, reason, extra={"job_id": job_id})
         if slot.task is not None:
             events.append(
                 TaskFailed(

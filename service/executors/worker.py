@@ -27,6 +27,7 @@ from typing import Any
 from schemas.convert import RequestLimits
 from service.atomic import write_json_atomic
 from service.datadir import discard_job_files
+from service.logs import LogFormat, configure_logging, job_context
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +44,7 @@ class WorkerConfig:
     progress_interval: float = 0.2
     memory_mb: int | None = None
     log_level: str = "INFO"
+    log_format: LogFormat = "text"
     time_budget: float | None = None  # seconds a plan may take (certification stops before)
 
 
@@ -51,11 +53,7 @@ def worker_main(conn: Connection, parent_pid: int, config: WorkerConfig) -> None
     _die_with_parent(parent_pid)
     # Ctrl-C reaches the whole process group; the server decides what happens to running jobs.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    logging.basicConfig(
-        level=config.log_level.upper(),
-        stream=sys.stderr,
-        format=f"%(asctime)s worker[{os.getpid()}] %(levelname)s %(name)s: %(message)s",
-    )
+    configure_logging(config.log_level, config.log_format, text_prefix=f"worker[{os.getpid()}] ")
     if config.memory_mb is not None:
         limit = config.memory_mb * 1024 * 1024
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
@@ -72,7 +70,9 @@ def worker_main(conn: Connection, parent_pid: int, config: WorkerConfig) -> None
             os._exit(0)  # nothing to clean up; skips seconds of interpreter teardown
         if msg[0] == "run":
             _, job_id, attempt, request, job_dir = msg
-            conn.send(run_task(conn, parent_pid, config, job_id, attempt, request, Path(job_dir)))
+            with job_context(job_id):
+                reply = run_task(conn, parent_pid, config, job_id, attempt, request, Path(job_dir))
+            conn.send(reply)
 
 
 def run_task(

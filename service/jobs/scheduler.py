@@ -26,6 +26,7 @@ from service.executors.local import (
     TaskStarted,
 )
 from service.jobs.store import JobStore
+from service.logs import job_context
 
 log = logging.getLogger(__name__)
 
@@ -114,7 +115,8 @@ class Scheduler:
         next_deadline = min((r.deadline for r in self._running.values()), default=now + 0.25)
         timeout = max(0.0, min(0.25, next_deadline - now))
         for event in self._executor.poll(timeout):
-            self._apply(event)
+            with job_context(event.job_id):
+                self._apply(event)
         self._check_deadlines()
 
     def _dispatch(self) -> None:
