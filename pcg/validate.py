@@ -1,9 +1,9 @@
 """Input checks that the pipeline runs before any work: numbers, ranges, start and target.
 
-Magnitudes. Every tolerance of the planner is relative: lengths compare against the tunnel's
-length scale (:func:`planning_radius`: the robot radius R, capped at the tunnel's bounding-box
-diagonal), and the friction rows are normalised, so a problem scaled by any factor plans the
-same. What float64 cannot hold exactly enough is refused, naming the field:
+Magnitudes. The planner's margins are fractions of the tunnel's length scale
+(:func:`planning_radius`: the robot radius R, capped at the tunnel's bounding-box diagonal) and
+its friction rows are normalised, so a problem scaled by any factor within the bounds below
+plans the same. What float64 cannot hold exactly enough is refused, naming the field:
 
 - coordinates: |x| <= MAX_COORDINATE (1e9, :mod:`pcg.tunnel`), walls longer than 1e-9 of the
   tunnel's extent;
