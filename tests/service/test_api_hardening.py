@@ -112,10 +112,20 @@ def test_hostile_job_ids_get_4xx(server: Server, path: str) -> None:
 # --- 2. HEAD and Allow ----------------------------------------------------------------------------
 
 
+UNKNOWN_ID = "00000000-0000-4000-8000-000000000000"
+# Bodies that change from one request to the next (free disk space): length not compared.
+VOLATILE = {"/metrics"}
+
+
+def _fill(template: str, job_id: str) -> str:
+    """A path of the OpenAPI document with the job's id, and an unknown id for other ids."""
+    return re.sub(r"\{[^}]+\}", UNKNOWN_ID, template.replace("{job_id}", job_id))
+
+
 def _get_paths(server: Server, job_id: str) -> list[str]:
-    """Every GET path of the OpenAPI document (job ids filled in), plus the docs and assets."""
+    """Every GET path of the OpenAPI document (ids filled in), plus the docs and their assets."""
     document = server.client.get("/openapi.json").json()
-    paths = [p.replace("{job_id}", job_id) for p, ops in document["paths"].items() if "get" in ops]
+    paths = [_fill(p, job_id) for p, ops in document["paths"].items() if "get" in ops]
     assets = re.findall(r"""(?:src|href)=["']?(/[^"' >]+)""", server.client.get("/docs").text)
     return [*paths, "/openapi.json", "/docs", *assets]
 
@@ -125,23 +135,21 @@ def test_head_answers_as_get_without_a_body_on_every_get_endpoint(
 ) -> None:
     paths = _get_paths(server, job_id)
     assert len(paths) >= 10, paths
-    for path in [*paths, f"/v1/jobs/{'0' * 8}-0000-4000-8000-{'0' * 12}"]:
+    for path in [*paths, f"/v1/jobs/{UNKNOWN_ID}"]:
         get = server.client.get(path)
         head = server.client.head(path)
         assert head.status_code == get.status_code, (path, head.status_code, get.status_code)
         assert head.content == b"", path
         assert head.headers.get("content-type") == get.headers.get("content-type"), path
-        assert head.headers.get("content-length") == str(len(get.content)), path
+        if path not in VOLATILE:
+            assert head.headers.get("content-length") == str(len(get.content)), path
     health = server.client.head("/healthz")
     assert health.status_code == 200 and "allow" not in health.headers
 
 
 def test_allow_lists_exactly_the_methods_that_work(server: Server, job_id: str) -> None:
     document = server.client.get("/openapi.json").json()
-    paths = {
-        p.replace("{job_id}", job_id): {m.upper() for m in ops}
-        for p, ops in document["paths"].items()
-    }
+    paths = {_fill(p, job_id): {m.upper() for m in ops} for p, ops in document["paths"].items()}
     paths |= {"/docs": {"GET"}, "/openapi.json": {"GET"}}
     for path, declared in paths.items():
         resp = server.client.request("PATCH", path)
