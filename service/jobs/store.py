@@ -253,10 +253,13 @@ class JobStore:
                 self._db.execute("BEGIN IMMEDIATE")
                 try:
                     yield self._db
+                    self._db.execute("COMMIT")
                 except BaseException:
-                    self._db.execute("ROLLBACK")
+                    # SQLite may have rolled back already (a full disk); a COMMIT that failed
+                    # leaves the transaction open, and every later BEGIN would fail.
+                    if self._db.in_transaction:
+                        self._db.execute("ROLLBACK")
                     raise
-                self._db.execute("COMMIT")
             finally:
                 if durable:
                     self._db.execute("PRAGMA synchronous=NORMAL")
@@ -685,10 +688,12 @@ class JobStore:
     # --- retention (service.jobs.retention) -----------------------------------------------
 
     def finished_jobs(self) -> list[tuple[str, float]]:
-        """(id, finished_at) of every succeeded, failed or canceled job, oldest finish first."""
+        """(id, finished_at) of every succeeded, failed or canceled job that no active margin
+        still reads (a probe's answer), oldest finish first."""
         rows = self._read(
             "SELECT id, COALESCE(finished_at, created_at) AS t FROM jobs"
-            " WHERE status IN ('succeeded', 'failed', 'canceled') ORDER BY t, seq"
+            f" WHERE status IN ('succeeded', 'failed', 'canceled') AND {_NOT_A_LIVE_PROBE}"
+            " ORDER BY t, seq"
         )
         return [(str(i), float(str(t))) for i, t in rows]
 
@@ -699,10 +704,18 @@ class JobStore:
         """Delete a finished job's row (never a queued or running one); whether it was deleted."""
         with self._tx(durable=True) as db:
             cur = db.execute(
-                "DELETE FROM jobs WHERE id = ? AND status IN ('succeeded', 'failed', 'canceled')",
+                "DELETE FROM jobs WHERE id = ? AND status IN ('succeeded', 'failed', 'canceled')"
+                f" AND {_NOT_A_LIVE_PROBE}",
                 (job_id,),
             )
             return cur.rowcount == 1
+
+
+# Retention keeps the probe jobs of margins still in progress: their coordinator reads them.
+_NOT_A_LIVE_PROBE = (
+    "id NOT IN (SELECT p.job_id FROM margin_probes p JOIN margins m ON m.id = p.margin_id"
+    " WHERE m.status IN ('queued', 'running') AND p.job_id IS NOT NULL)"
+)
 
 
 def _end_attempt(
