@@ -22,7 +22,7 @@ from service.api.docs import install_docs
 from service.api.errors import install_error_handlers
 from service.api.head import HeadAsGet
 from service.api.limits import BodySizeLimit
-from service.api.routers import health, jobs, metrics, views, workers
+from service.api.routers import health, jobs, margins, metrics, views, workers
 from service.datadir import open_data_dir
 from service.executors.local import Executor, SpawnPool
 from service.executors.worker import WorkerConfig
@@ -116,6 +116,7 @@ def create_app(settings: Settings | None = None, opened_store: JobStore | None =
     app.include_router(jobs.router, dependencies=guard, responses={**denied, **invalid})
     app.include_router(views.router, dependencies=guard, responses={**denied, **invalid})
     app.include_router(workers.router, dependencies=guard, responses=denied)
+    app.include_router(margins.router, dependencies=guard, responses={**denied, **invalid})
     app.include_router(metrics.router, dependencies=guard, responses=denied)
     install_docs(app, OPENAPI_URL)
     return app
