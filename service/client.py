@@ -33,8 +33,8 @@ RETRIED_STATUS = frozenset({429, 502, 503, 504})
 FIRST_DELAY, MAX_DELAY = 0.25, 5.0
 """Exponential backoff between retries (seconds), when the server gives no Retry-After."""
 
-FIRST_POLL, MAX_POLL = 0.1, 2.0
-"""Polling interval of a job's status: fast for quick plans, at most every 2 s for long ones."""
+FIRST_POLL, MAX_POLL = 0.1, 1.0
+"""Polling interval of a job's status: fast for quick plans, then once a second."""
 
 
 class ServiceError(Exception):
@@ -127,7 +127,7 @@ class PlanningClient:
         deadline: float | None = None,
         on_progress: Callable[[str, float], None] | None = None,
     ) -> dict[str, Any]:
-        """Poll the job until it has finished (polls 0.1 s apart, growing to 2 s) and return it;
+        """Poll the job until it has finished (polls 0.1 s apart, growing to 1 s) and return it;
         ``on_progress(stage, fraction)`` hears each new progress; raises ServiceError after
         ``deadline`` seconds."""
         url = f"{self.base_url}/v1/jobs/{job_id}"

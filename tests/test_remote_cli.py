@@ -53,18 +53,79 @@ INVALID = {**STRAIGHT, "start": [250, 260, 270]}
 """All three feet on one wall: refused by the planner's checks (the server's precheck)."""
 
 
+# The local commands the remote ones must match, run in one process of their own while the
+# server starts (both mostly import and compile the planner: on two cores, side by side).
+REFERENCE = """
+import contextlib, io, json, sys
+from service.cli import main
+runs = {}
+for name, argv in json.loads(sys.argv[1]).items():
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    runs[name] = [code, out.getvalue(), err.getvalue()]
+print(json.dumps(runs))
+"""
+
+
+class Module:
+    """The module's server, its three designs and the local commands' runs on them."""
+
+    def __init__(self, base: Path) -> None:
+        self.designs = base / "designs"
+        self.designs.mkdir()
+        self.names = _designs(self.designs)
+        self.local_xml = base / "local.xml"
+        commands = {
+            "check": ["check", "--workers", "1", "--junit", str(self.local_xml), *self.names],
+            "plan no path": ["plan", self.names[1], "--workers", "1"],
+        }
+        self._reference = subprocess.Popen(
+            [sys.executable, "-c", REFERENCE, json.dumps(commands)],
+            cwd=ROOT,
+            env={**os.environ, "PYTHONPATH": str(ROOT)},
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        self._runs: dict[str, tuple[int, str, str]] | None = None
+        self.server = Server(
+            base / "data",
+            base / "server.log",
+            workers=1,
+            max_queue=1,
+            retry_after=1,
+            api_token=TOKEN,
+        )
+
+    def local(self, name: str) -> tuple[int, str, str]:
+        """(exit code, stdout, stderr) of the local command ``name``."""
+        if self._runs is None:
+            out, err = self._reference.communicate(timeout=240)
+            assert self._reference.returncode == 0, err
+            self._runs = {k: (v[0], v[1], v[2]) for k, v in json.loads(out).items()}
+        return self._runs[name]
+
+
 @pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
-    base = tmp_path_factory.mktemp("remote")
-    srv = Server(
-        base / "data", base / "server.log", workers=1, max_queue=1, retry_after=1, api_token=TOKEN
-    )
-    srv.start()
-    yield srv
+def module(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Module]:
+    state = Module(tmp_path_factory.mktemp("remote"))
     try:
-        srv.stop()
+        state.server.start()
+        yield state
     finally:
-        srv.client.close()
+        if state._reference.poll() is None:
+            state._reference.kill()
+            state._reference.communicate()
+        try:
+            state.server.stop()
+        finally:
+            state.server.client.close()
+
+
+@pytest.fixture(scope="module")
+def server(module: Module) -> Any:
+    return module.server
 
 
 @pytest.fixture
@@ -113,19 +174,20 @@ def _run_check(server: Any, names: list[str], *extra: str) -> subprocess.Popen[s
     )
 
 
-def test_remote_check_prints_and_exits_as_the_local_check(server, tmp_path, capsys, token_env):
-    names = _designs(tmp_path)
-    local_xml, remote_xml = tmp_path / "local.xml", tmp_path / "remote.xml"
-    assert main(["check", "--workers", "1", "--junit", str(local_xml), *names]) == 1
-    local = capsys.readouterr()
+def test_remote_check_prints_and_exits_as_the_local_check(
+    module, server, tmp_path, capsys, token_env
+):
+    names, remote_xml = module.names, tmp_path / "remote.xml"
     remote_args = ["--server", server.url, "--token-env", TOKEN_ENV, "--junit", str(remote_xml)]
     assert main(["check", *remote_args, *names]) == 1
     remote = capsys.readouterr()
+    local_code, local_out, _ = module.local("check")
 
-    assert _lines(remote.out) == _lines(local.out)
+    assert local_code == 1
+    assert _lines(remote.out) == _lines(local_out)
     assert [line.split()[0] for line in remote.out.splitlines()] == ["PASS", "FAIL", "ERROR"]
     assert "invalid request: start: not a gait-feasible posture" in remote.out
-    assert _verdicts(remote_xml) == _verdicts(local_xml)
+    assert _verdicts(remote_xml) == _verdicts(module.local_xml)
     counts, cases = _verdicts(remote_xml)
     assert counts == {"name": "pcg check", "tests": "3", "failures": "1", "errors": "1"} | {
         "skipped": "0"
@@ -140,11 +202,11 @@ def test_remote_check_prints_and_exits_as_the_local_check(server, tmp_path, caps
     before = {j["id"]: j["attempts"] for j in _jobs(server)}
     assert len(before) == 2  # the invalid design never became a job
     assert main(["check", *remote_args, *names]) == 1
-    assert _lines(capsys.readouterr().out) == _lines(local.out)
+    assert _lines(capsys.readouterr().out) == _lines(local_out)
     assert {j["id"]: j["attempts"] for j in _jobs(server)} == before
 
 
-def test_remote_plan_downloads_plan_archive_and_svg(server, tmp_path, capsys, token_env):
+def test_remote_plan_downloads_plan_archive_and_svg(module, server, tmp_path, capsys, token_env):
     request = tmp_path / "good.tunnel.json"
     request.write_text(json.dumps(GOOD))
     out, mcap, svg = tmp_path / "plan.json", tmp_path / "plan.mcap", tmp_path / "plan.svg"
@@ -156,14 +218,13 @@ def test_remote_plan_downloads_plan_archive_and_svg(server, tmp_path, capsys, to
     assert mcap.read_bytes().startswith(b"\x89MCAP0\r\n")
     assert "<svg" in svg.read_text()
 
-    request.write_text(json.dumps(NO_PATH))
-    assert main(["plan", str(request), *remote]) == 3
+    # The design the check planned: its job answers at once.
+    assert main(["plan", module.names[1], *remote]) == 3
     remote_run = capsys.readouterr()
-    assert main(["plan", str(request), "--workers", "1"]) == 3
-    local_run = capsys.readouterr()
-    assert remote_run.err == local_run.err
+    local_code, local_out, local_err = module.local("plan no path")
+    assert local_code == 3 and remote_run.err == local_err
     assert remote_run.err.startswith("pcg plan: NOT traversable (proven at cells of ")
-    assert json.loads(remote_run.out)["proof"] == json.loads(local_run.out)["proof"]
+    assert json.loads(remote_run.out)["proof"] == json.loads(local_out)["proof"]
 
     request.write_text(json.dumps(INVALID))
     assert main(["plan", str(request), *remote]) == 2
