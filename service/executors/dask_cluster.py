@@ -7,6 +7,11 @@ module writes the files. Progress arrives as structured events (``Client.subscri
 cancel sets the attempt's :class:`distributed.Event`, which the task watches, and cancels its
 future.
 
+Nothing of a job stays on the scheduler once it has ended: the only shared object is the cancel
+Event, set only for a task that has started (one that has not is stopped by cancelling its
+future, which its watch also notices) and deleted (``Event.clear``, which drops an Event nobody
+waits on) when the task reports its end, or when it does not within ``drain_timeout``.
+
 Failures:
 - a worker lost mid-job: the Dask scheduler runs the task again on another worker (its
   ``distributed.scheduler.allowed-failures``, 3 by default); past that the task ends with
@@ -106,9 +111,11 @@ class DaskExecutor(Executor):
         self._last_refresh = 0.0
         self._runs: dict[str, _Run] = {}  # job id -> the attempt running on the cluster
         self._draining: dict[str, float] = {}  # key of a canceled task -> give up waiting at
+        self._cancel_events: dict[str, str] = {}  # key of a canceled task -> its Event's name
         self._cluster: dict[str, _Worker] = {}
         self._info_lock = threading.Lock()
         self._info: list[WorkerInfo] = []
+        self._workers_gone = 0
         self._closed = False
 
     # --- lifecycle ------------------------------------------------------------------------
@@ -149,7 +156,8 @@ class DaskExecutor(Executor):
         if client is not None:
             # Stop the running tasks (they would finish for nobody), then leave the cluster.
             pending = [
-                self._control.submit(self._stop_remote, client, r) for r in self._runs.values()
+                self._control.submit(self._stop_remote, client, r, r.worker is not None)
+                for r in self._runs.values()
             ]
             pending.append(self._control.submit(client.close, timeout=max(0.5, timeout / 2)))
         self._runs.clear()
@@ -195,22 +203,43 @@ class DaskExecutor(Executor):
         if run is None:
             return False
         log.info("canceling %s on the cluster (worker %s)", run.key, run.worker or "none yet")
-        if run.worker is not None:
+        started = run.worker is not None
+        if started:
             self._draining[run.key] = time.monotonic() + self._drain_timeout
+            self._cancel_events[run.key] = cancel_event_name(run.task.job_id, run.task.attempt)
         if self._client is not None and run.future is not None:
-            self._control.submit(self._stop_remote, self._client, run)
+            self._control.submit(self._stop_remote, self._client, run, started)
         self._publish()
         return True
 
     @staticmethod
-    def _stop_remote(client: Client, run: _Run) -> None:
-        """Control thread: tell the task to stop, and forget its future."""
+    def _stop_remote(client: Client, run: _Run, started: bool) -> None:
+        """Control thread: tell a started task to stop (its Event), and forget its future.
+
+        A task not started yet gets no Event (nothing would delete it if it never starts):
+        cancelling its future is enough, and if it is starting right now its watch sees it
+        released."""
         try:
-            Event(cancel_event_name(run.task.job_id, run.task.attempt), client=client).set()
+            if started:
+                Event(cancel_event_name(run.task.job_id, run.task.attempt), client=client).set()
             if run.future is not None:
                 run.future.cancel()
         except Exception as exc:
             log.warning("could not cancel %s on the cluster: %s", run.key, exc)
+
+    def _forget_event(self, key: str) -> None:
+        """Delete the cancel Event of ``key`` on the scheduler (after the task has ended). Runs
+        on the control thread after the ``set`` of the same Event, which it queued earlier."""
+        name, client = self._cancel_events.pop(key, None), self._client
+        if name is not None and client is not None:
+            self._control.submit(self._clear_remote, client, name)
+
+    @staticmethod
+    def _clear_remote(client: Client, name: str) -> None:
+        try:
+            Event(name, client=client).clear()
+        except Exception as exc:
+            log.warning("could not delete the Dask Event %s: %s", name, exc)
 
     def wake(self) -> None:
         self._inbox.put(None)
@@ -218,6 +247,11 @@ class DaskExecutor(Executor):
     def workers(self) -> list[WorkerInfo]:
         with self._info_lock:
             return list(self._info)
+
+    def restarts(self) -> int:
+        """Workers that left the cluster while this server was connected (lost or retired)."""
+        with self._info_lock:
+            return self._workers_gone
 
     def _publish(self) -> None:
         jobs = {run.worker: run.task.job_id for run in self._runs.values() if run.worker}
@@ -261,6 +295,11 @@ class DaskExecutor(Executor):
                 self._publish()
         elif kind == "workers":
             self._refreshing = False
+            gone = self._cluster.keys() - item[1].keys()
+            if gone:
+                log.info("Dask worker(s) left the cluster: %s", ", ".join(sorted(gone)))
+                with self._info_lock:
+                    self._workers_gone += len(gone)
             self._cluster = item[1]
             self._publish()
         elif kind == "connected":
@@ -283,6 +322,7 @@ class DaskExecutor(Executor):
         key = job_key(job_id, attempt)
         if msg.get("kind") == "end" and self._draining.pop(key, None) is not None:
             log.info("%s stopped on the cluster", key)
+            self._forget_event(key)
             return
         run = self._runs.get(job_id)
         if run is None or run.key != key:
@@ -364,6 +404,7 @@ class DaskExecutor(Executor):
             if now >= until:
                 log.warning("%s did not report its end in %.0f s", key, self._drain_timeout)
                 del self._draining[key]
+                self._forget_event(key)
         client = self._client
         if client is not None and client.status not in _LIVE:
             log.warning("the Dask client is %s; reconnecting", client.status)
@@ -372,6 +413,7 @@ class DaskExecutor(Executor):
                 events.append(TaskFailed(run.task.job_id, run.task.attempt, error, crashed=True))
             self._runs.clear()
             self._draining.clear()
+            self._cancel_events.clear()  # a new scheduler holds none of them
             self._client, self._cluster = None, {}
             self._control.submit(client.close, timeout=1.0)  # errors stay in the future
             self._publish()

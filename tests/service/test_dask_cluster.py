@@ -23,7 +23,7 @@ from typing import Any
 import pytest
 import yaml
 from conftest import ROOT, example, free_port, quick_request, slow_request, wait_until
-from distributed import Client
+from distributed import Client, Event
 from plan_checker import assert_valid_plan
 
 from service.executors.dask_job import TOPIC
@@ -36,6 +36,7 @@ LOADED = 120.0
 COMPOSE = ROOT / "docker" / "compose.yaml"
 BIN = Path(sys.executable).parent
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+GATE = "test-gate"
 
 
 def compose_command(service: str, values: dict[str, str]) -> list[str]:
@@ -113,6 +114,52 @@ class DaskCluster:
         # A lambda travels by value (this test module is not importable on the workers).
         running = self.client.run(lambda dask_worker: list(dask_worker.active_threads.values()))
         return not any(self.client.processing().values()) and not any(running.values())
+
+    def service_objects(self) -> list[str]:
+        """Names of the Events and Variables of the service (``pcg-...``) the scheduler holds."""
+
+        def names(dask_scheduler: Any) -> list[str]:  # nested: travels by value
+            extensions = dask_scheduler.extensions
+            held = list(extensions["events"]._events) + list(extensions["variables"].variables)
+            return [str(name) for name in held]
+
+        assert self.client is not None
+        return [n for n in self.client.run_on_scheduler(names) if n.startswith("pcg-")]
+
+    def task_keys(self, prefix: str) -> list[str]:
+        """The keys of the tasks the scheduler holds that start with ``prefix``."""
+
+        def keys(dask_scheduler: Any) -> list[str]:
+            return [str(key) for key in dask_scheduler.tasks]
+
+        assert self.client is not None
+        return [k for k in self.client.run_on_scheduler(keys) if k.startswith(prefix)]
+
+    def hold_threads(self) -> list[Any]:
+        """Occupy every worker thread with a task of this client that waits for
+        :meth:`release_threads` (at most a minute); returns its futures."""
+        assert self.client is not None
+        threads = sum(self.client.nthreads().values())
+        futures = [
+            self.client.submit(lambda: Event(GATE).wait(60), key=f"test-hold-{i}", pure=False)
+            for i in range(threads)
+        ]
+
+        def busy() -> bool:
+            assert self.client is not None
+            running = self.client.run(lambda dask_worker: len(dask_worker.active_threads))
+            return all(n >= 1 for n in running.values())
+
+        wait_until(busy, LOADED, "every worker thread held")
+        return futures
+
+    def release_threads(self, futures: list[Any]) -> None:
+        assert self.client is not None
+        gate = Event(GATE, client=self.client)
+        gate.set()
+        self.client.gather(futures)
+        self.client.cancel(futures)
+        gate.clear()  # deletes it: nobody waits any more
 
     def logs(self) -> str:
         return "\n".join(
@@ -250,8 +297,35 @@ def _cancel_at(server, cluster: DaskCluster, stage: str) -> float:
     return stopped
 
 
+def no_service_objects(cluster: DaskCluster) -> bool:
+    return not cluster.service_objects()
+
+
+def _cancel_before_start(server, cluster: DaskCluster) -> None:
+    """Cancel a job whose task the cluster has not started (tasks of another client hold every
+    worker thread): nothing of the job may stay on the scheduler, neither the task nor its
+    cancel Event."""
+    blockers = cluster.hold_threads()
+    try:
+        job = server.submit(quick_request(10))
+        server.wait(job["id"], lambda j: j["status"] == "running", timeout=LOADED)
+        prefix = f"pcg-job-{job['id']}"
+        assert wait_until(lambda: cluster.task_keys(prefix), LOADED, "the task at the scheduler")
+        assert server.client.post(f"/v1/jobs/{job['id']}/cancel").status_code == 200
+        wait_until(lambda: not cluster.task_keys(prefix), LOADED, "the task forgotten")
+        wait_until(lambda: no_service_objects(cluster), 5.0, "no Event left on the scheduler")
+    finally:
+        cluster.release_threads(blockers)
+    (run,) = server.job(job["id"])["attempt_log"]
+    assert run["outcome"] == "canceled" and run["worker"] is None, run
+    assert not job_ends(cluster, job["id"])  # it never ran
+
+
 def test_cancel_on_the_cluster(cluster, server_factory, tmp_path):
     server = start_server(server_factory, cluster, tmp_path)
+    started = time.monotonic()
+    _cancel_before_start(server, cluster)
+    print(f"\ncancel before the start: {time.monotonic() - started:.2f} s")
     # While the cells fan out over the workers, and during the long search (no progress
     # callback for seconds: the task is interrupted between two solver calls).
     # The job task stops at once (its end event says canceled); a cell chunk a worker thread
@@ -263,6 +337,7 @@ def test_cancel_on_the_cluster(cluster, server_factory, tmp_path):
     after = [server.submit(r) for r in cheap_requests(3)]
     for job in after:
         assert server.wait(job["id"], timeout=LOADED)["status"] == "succeeded"
+    wait_until(lambda: no_service_objects(cluster), LOADED, "no Event left on the scheduler")
 
 
 def test_time_limit_stops_the_job_on_the_cluster(cluster, server_factory, tmp_path):
@@ -274,8 +349,11 @@ def test_time_limit_stops_the_job_on_the_cluster(cluster, server_factory, tmp_pa
         datetime.fromisoformat(job["finished_at"]) - datetime.fromisoformat(job["started_at"])
     ).total_seconds()
     assert limit <= ran < limit + 5.0, ran  # failed at the limit, not when the plan ended
+    (run,) = job["attempt_log"]
+    assert run["outcome"] == "timed_out" and run["worker"].startswith("tcp://"), run
     wait_idle(cluster, time.monotonic(), server)
     assert_stopped_early(cluster, job["id"])
+    wait_until(lambda: no_service_objects(cluster), LOADED, "no Event left on the scheduler")
 
 
 def test_killed_worker_does_not_lose_the_job(cluster, server_factory, tmp_path):
@@ -289,6 +367,7 @@ def test_killed_worker_does_not_lose_the_job(cluster, server_factory, tmp_path):
         timeout=LOADED,
     )
     pid = server.worker_of(job["id"], timeout=LOADED)
+    (address,) = [w["address"] for w in server.workers() if w["pid"] == pid]
     killed = time.monotonic()
     os.kill(pid, signal.SIGKILL)  # the worker process; its nanny starts a replacement
     # The cluster runs the job again on another worker, visible through the API.
@@ -306,6 +385,12 @@ def test_killed_worker_does_not_lose_the_job(cluster, server_factory, tmp_path):
         assert_valid_plan(request, server.client.get(f"/v1/jobs/{job['id']}/plan").json())
     else:
         assert done["status"] == "failed" and "died" in done["error"], done
+    # The job record shows the rerun: the run on the killed worker was lost, the last one ended.
+    lost, *_, last = done["attempt_log"]
+    assert lost["outcome"] == "lost" and lost["worker"] == address, done["attempt_log"]
+    assert lost["attempt"] == 1 and address in lost["error"], lost
+    assert last["worker"] != address and last["outcome"] in ("succeeded", "crashed"), last
+    assert (last["outcome"] == "succeeded") == (done["status"] == "succeeded"), last
     assert pid not in {w["pid"] for w in server.workers()}
     cluster.wait_for_workers(2, timeout=LOADED)
     later = [server.submit(r) for r in cheap_requests(4)]
