@@ -1,9 +1,10 @@
 """The data directory on disk: free space, full disks, opening it, and no half-written files.
 
 A full disk must never turn into a 500 or a job that claims success: the service refuses new
-jobs below ``min_free_bytes`` (507), turns ENOSPC and SQLite's "database or disk is full" into
-:class:`DiskFull` answers, and removes what an interrupted write left behind. Temporary files
-are those of :func:`service.atomic.atomic_file`: ``.NAME.PID.THREAD.tmp`` beside their target.
+jobs below ``min_free_bytes`` (507), recognises ENOSPC and SQLite's "database or disk is full"
+(:func:`is_disk_full`, answered 507 too), and removes what an interrupted write left behind.
+Temporary files are those of :func:`service.atomic.atomic_file`: ``.NAME.PID.THREAD.tmp``
+beside their target.
 """
 
 from __future__ import annotations
@@ -23,10 +24,6 @@ JOBS_DIR = "jobs"
 PARTIAL_SUFFIX = ".tmp"
 _FULL_ERRNOS = {errno.ENOSPC, errno.EDQUOT}
 _SQLITE_FULL = "database or disk is full"
-
-
-class DiskFull(OSError):
-    """A write failed for lack of space in the data directory (answered 507)."""
 
 
 class DataDirUnusable(Exception):
@@ -66,10 +63,10 @@ def is_disk_full(exc: BaseException) -> bool:
     """Whether ``exc`` says the disk (or the user's quota) is full."""
     if isinstance(exc, OSError) and exc.errno in _FULL_ERRNOS:
         return True
-    if isinstance(exc, sqlite3.OperationalError | sqlite3.DatabaseError):
+    if isinstance(exc, sqlite3.DatabaseError):
         code = getattr(exc, "sqlite_errorcode", None)
         return code == sqlite3.SQLITE_FULL or _SQLITE_FULL in str(exc)
-    return isinstance(exc, DiskFull)
+    return False
 
 
 def open_data_dir(data_dir: Path) -> JobStore:

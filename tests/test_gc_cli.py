@@ -24,6 +24,8 @@ from schemas.jobs import JobStatus
 from service.cli import main
 from service.jobs.retention import Policy, select
 from service.jobs.store import JobStore
+from service.settings import Settings
+from service.units import parse_duration, parse_size
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -200,3 +202,17 @@ def test_the_probe_jobs_of_a_margin_in_progress_are_kept(data, capsys):
     assert data.store.finish_margin(margin.id, JobStatus.succeeded, "{}", None)
     assert main(["gc", "--data-dir", str(data.path), "--older-than", "7d"]) == 0
     assert f"deleted job {probe}" in capsys.readouterr().out and _ids(data) == set()
+
+
+@pytest.mark.parametrize(
+    ("text", "seconds"), [("90", 90.0), ("15m", 900.0), ("12h", 43200.0), ("7d", 604800.0)]
+)
+def test_durations(text, seconds):
+    assert parse_duration(text) == seconds
+
+
+@pytest.mark.parametrize(("text", "size"), [("1000", 1000), ("256M", 256 << 20), ("2GiB", 2 << 30)])
+def test_sizes_and_the_settings_that_take_them(text, size, monkeypatch):
+    assert parse_size(text) == size
+    monkeypatch.setenv("PCG_MIN_FREE_BYTES", text)
+    assert Settings().min_free_bytes == size

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import uuid
 from collections.abc import Iterator
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import httpx
@@ -182,6 +183,8 @@ def test_pcg_gc_beside_the_running_server(floor_server: Server) -> None:
     old = _succeeded(floor_server)
     busy = floor_server.submit(slow_request())
     floor_server.wait(busy["id"], lambda j: j["status"] == "running", timeout=LOADED)
+    finished = datetime.fromisoformat(old["finished_at"])
+    wait_until(lambda: datetime.now(UTC) - finished > timedelta(seconds=1), 5.0, "1 s of age")
     try:
         done = _gc(floor_server.data_dir, "--older-than", "0.5s")
         assert done.returncode == 0, done.stderr
