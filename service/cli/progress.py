@@ -78,13 +78,16 @@ class ProgressLine(contextlib.AbstractContextManager["ProgressLine"]):
         """Show ``stage`` at ``fraction`` (in [0, 1]) of it."""
         if self._progress is None or self._task is None:
             return
-        self._stage = stage
+        changed, self._stage = stage != self._stage, stage
         completed = min(1.0, max(0.0, float(fraction)))
-        self._progress.update(self._task, completed=completed, description=self._description())
+        # Drawn at once when the stage changes, so that even a short stage shows.
+        self._progress.update(
+            self._task, completed=completed, description=self._description(), refresh=changed
+        )
 
     def relabel(self, label: str) -> None:
         """Name what is being planned now (a design of ``check``); the stage starts over."""
-        self._label = label
+        self._label, self._stage = label, ""
         self.update("starting", 0.0)
 
     def write(self, line: str, stream: TextIO | None = None) -> None:
