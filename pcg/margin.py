@@ -191,9 +191,10 @@ def summarize(
     """The ranges covering [low, high] in order, and the thresholds.
 
     A run of neighbouring probes with the same answer is one range from its first to its last
-    probe. The gap between two runs with different answers is an ``"undecided"`` range: no
-    probe inside it answered (a threshold when it is at most ``precision`` wide). The parts
-    below the lowest and above the highest probe take that probe's answer.
+    probe (a single value for a run of one probe). The gap between two runs with different
+    answers is an ``"undecided"`` range: no probe inside it answered (a threshold when it is at
+    most ``precision`` wide). The parts below the lowest and above the highest probe take that
+    probe's answer.
     With ``monotone`` the answers are first completed as :func:`effective_statuses` says.
 
     Returns
@@ -225,7 +226,7 @@ def summarize(
 
 
 def _append(ranges: list[Range], a: float, b: float, status: str) -> None:
-    if b <= a:
+    if b < a or (b == a and ranges and ranges[-1][1] == a and status == "undecided"):
         return
     if ranges and ranges[-1][2] == status and ranges[-1][1] == a:
         ranges[-1] = (ranges[-1][0], b, status)

@@ -36,10 +36,15 @@ _LOCK = threading.Lock()
 _WALL_COLOR = "#222222"
 
 
-def render_plan_svg(request: dict[str, Any], result: dict[str, Any]) -> str:
+def render_plan_svg(
+    request: dict[str, Any], result: dict[str, Any], title: str | None = None
+) -> str:
     """SVG text of the plan ``result`` for the tunnel of ``request`` (both contract JSON).
 
-    With status ``"no_path"`` the picture shows the tunnel and the start and target postures.
+    With status ``"no_path"`` the picture shows the tunnel and the start and target postures,
+    and with a proof its reach: walls touched green, the others red, and the walls where the
+    region stops (``frontier_walls``) outlined and labelled "blocked". ``title`` replaces the
+    default title (``pcg margin --plan-svg`` names the probe's value).
     """
     walls = np.array([[w["start"], w["end"]] for w in request["tunnel"]["walls"]], dtype=float)
     tunnel = build_tunnel(walls)
@@ -52,14 +57,14 @@ def render_plan_svg(request: dict[str, Any], result: dict[str, Any]) -> str:
         _draw_tunnel(ax, tunnel, radius)
         if steps:
             _draw_gait(ax, tunnel, steps, radius)
-            title = f"PCG plan: {len(steps) - 1} foothold exchanges{_bound_text(result)}"
+            heading = f"PCG plan: {len(steps) - 1} foothold exchanges{_bound_text(result)}"
         else:
             proof = result.get("proof")
             if proof:
                 _draw_blocked(ax, tunnel, proof.get("reached_walls") or [])
             _draw_terminals(ax, tunnel, request, radius)
-            title = f"PCG plan: {_no_gait_text(result)}"
-        ax.set_title(title)
+            heading = f"PCG plan: {_no_gait_text(result)}"
+        ax.set_title(heading if title is None else title)
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, color="#eeeeee", linewidth=0.6)
         ax.set_axisbelow(True)
@@ -93,11 +98,43 @@ def _no_gait_text(result: dict[str, Any]) -> str:
 
 
 def _draw_blocked(ax: Any, tunnel: Tunnel, reached_walls: list[int]) -> None:
-    """The proof's reach: walls it touches in green, the walls past the block in red."""
+    """The proof's reach: walls it touches in green, the walls past the block in red, and the
+    frontier (where the region stops) outlined with a "blocked" label (gid ``blocked-<i>``)."""
     for i in range(tunnel.n_walls):
         color = "#2ca02c" if i + 1 in reached_walls else "#d62728"
         a, b = tunnel.start[i], tunnel.end[i]
         ax.plot([a[0], b[0]], [a[1], b[1]], color=color, lw=5, alpha=0.35, zorder=1)
+    scale = float(np.max(tunnel.length))
+    for wall in frontier_walls(tunnel, reached_walls):
+        a, b, n = tunnel.start[wall - 1], tunnel.end[wall - 1], tunnel.normal[wall - 1]
+        ax.plot(
+            [a[0], b[0]],
+            [a[1], b[1]],
+            color="#d62728",
+            lw=9,
+            alpha=0.6,
+            solid_capstyle="butt",
+            gid=f"blocked-{wall}",
+            zorder=1.5,
+        )
+        mid = 0.5 * (a + b) + 0.08 * scale * n
+        ax.text(mid[0], mid[1], "blocked", color="#d62728", fontsize=8, ha="center", zorder=6)
+
+
+def frontier_walls(tunnel: Tunnel, reached_walls: list[int]) -> list[int]:
+    """Walls (1-based) the proof's region does not touch that share an end point with a wall
+    it does: where the reachable region stops."""
+    reached = {w - 1 for w in reached_walls}
+    ends = np.stack([tunnel.start, tunnel.end], axis=1)  # (n, 2 ends, 2)
+    tol = 1e-6 * float(np.max(tunnel.length))
+    out = []
+    for i in range(tunnel.n_walls):
+        if i in reached:
+            continue
+        gaps = np.linalg.norm(ends[i][:, None, None, :] - ends[sorted(reached)][None], axis=-1)
+        if reached and float(gaps.min()) <= tol:
+            out.append(i + 1)
+    return out
 
 
 def _figsize(tunnel: Tunnel, radius: float) -> tuple[float, float]:

@@ -8,6 +8,8 @@ reason), 1 the planner failed (problem too large).
 ``pcg check`` exits 0 only if every design is traversable (or undecided, with --undecided-ok).
 ``pcg convert`` writes the request of a DXF drawing (0, or 2 for a drawing it cannot read).
 ``pcg gc`` deletes old finished jobs of a data dir (0, or 2 for an unusable data dir).
+``pcg margin`` varies friction or robot_radius (0 with the report, 2 invalid input, 1 a probe
+failed).
 """
 
 from __future__ import annotations
@@ -16,9 +18,9 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from service.cli import check, convert, gc, plan, serve
+from service.cli import check, convert, gc, margin, plan, serve
 
-COMMANDS = (plan, check, serve, gc, convert)
+COMMANDS = (plan, check, serve, gc, convert, margin)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -43,6 +43,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         help="accept undecided designs (exit 0; skipped in the JUnit report)",
     )
     c.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP)
+    c.add_argument("--margin", metavar="FIELD=AMOUNT", help=MARGIN_HELP)
     add_drawing_arguments(c)
     add_server_arguments(c)
     c.set_defaults(func=cmd_check)
@@ -50,6 +51,12 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 def cmd_check(args: argparse.Namespace) -> int:
     names = list(args.files)
+    try:
+        margin = parse_margin_flag(args.margin)
+    except UsageError as exc:
+        return fail(EXIT_INVALID, str(exc))
+    if margin is not None and args.server:
+        return fail(EXIT_INVALID, "margin: --margin is not supported with --server")
     processes = check_processes(args.workers, len(names))
     cad, show = drawing_options(args), progress_wanted(args.quiet)
     if args.server:
@@ -68,16 +75,47 @@ def cmd_check(args: argparse.Namespace) -> int:
             ProgressLine(show, f"{many} designs") as line,
             ProcessPoolExecutor(processes, mp_context=process_context()) as pool,
         ):
-            outcomes = pool.map(check_one, names, [1] * many, [args.certify] * many, [cad] * many)
+            outcomes = pool.map(
+                check_one,
+                names,
+                [1] * many,
+                [args.certify] * many,
+                [cad] * many,
+                [None] * many,
+                [margin] * many,
+            )
             cases = _report(names, outcomes, line, count=True)
     else:
         with ProgressLine(show) as line:
-            planned = (check_one(n, args.workers, args.certify, cad, line) for n in names)
+            planned = (check_one(n, args.workers, args.certify, cad, line, margin) for n in names)
             cases = _report(names, planned, line)
     if args.junit:
         Path(args.junit).write_bytes(junit_xml(cases, args.undecided_ok))
     accepted = {EXIT_FOUND, EXIT_UNDECIDED} if args.undecided_ok else {EXIT_FOUND}
     return 0 if all(o.code in accepted and o.result is not None for _, o in cases) else 1
+
+
+MARGIN_HELP = (
+    "require headroom: friction=0.1 fails a design not traversable at its friction - 0.1 "
+    "(robot_radius=5: at its radius - 5); one extra certified plan per traversable design"
+)
+
+
+def parse_margin_flag(text: str | None) -> tuple[str, float] | None:
+    """``"friction=0.1"`` -> ``("friction", 0.1)``; UsageError naming ``margin`` otherwise."""
+    if text is None:
+        return None
+    field, _, amount = text.partition("=")
+    field = field.strip()
+    if field not in ("friction", "robot_radius"):
+        raise UsageError(f"margin: expected friction=AMOUNT or robot_radius=AMOUNT, got {text!r}")
+    try:
+        value = float(amount)
+    except ValueError:
+        raise UsageError(f"margin: {amount!r} is not a number") from None
+    if not (value > 0 and value < float("inf")):
+        raise UsageError(f"margin: the amount must be a positive number, got {amount!r}")
+    return field, value
 
 
 def check_processes(workers: int, designs: int) -> int:
@@ -95,9 +133,11 @@ def check_one(
     certify: str | None = None,
     cad: CadOptions | None = None,
     line: ProgressLine | None = None,
+    margin: tuple[str, float] | None = None,
 ) -> Outcome:
     """Plan one design file for ``pcg check``; the outcome without the bulky pipeline output.
-    ``cad`` says how to read a ``*.dxf`` design; ``line`` shows the planner's progress."""
+    ``cad`` says how to read a ``*.dxf`` design; ``line`` shows the planner's progress;
+    ``margin`` (field, amount) adds the margin probe of a traversable design."""
     if line is not None:
         line.relabel(name)
     try:
@@ -106,6 +146,10 @@ def check_one(
     except UsageError as exc:
         return Outcome(EXIT_INVALID, error=str(exc))
     outcome.request = outcome.output = None
+    if margin is not None and outcome.code == EXIT_FOUND:
+        from service.cli.margin import check_margin
+
+        outcome = check_margin(outcome, document, margin, certify)
     return outcome
 
 
@@ -134,7 +178,8 @@ def _check_line(name: str, outcome: Outcome) -> str:
     if outcome.result is None:
         return f"ERROR {name}: {outcome.error}"
     label = {EXIT_FOUND: "PASS", EXIT_NO_PATH: "FAIL", EXIT_UNDECIDED: "UNDECIDED"}[outcome.code]
-    return f"{label} {name}: {verdict(outcome.result)}, {outcome.seconds:.2f} s"
+    margin = f"; {outcome.margin}" if outcome.margin else ""
+    return f"{label} {name}: {verdict(outcome.result)}, {outcome.seconds:.2f} s{margin}"
 
 
 def junit_xml(cases: Sequence[tuple[str, Outcome]], undecided_ok: bool = False) -> bytes:
@@ -160,18 +205,18 @@ def junit_xml(cases: Sequence[tuple[str, Outcome]], undecided_ok: bool = False) 
         if outcome.result is None:
             ET.SubElement(case, "error", message=outcome.error, type="invalid").text = outcome.error
         elif outcome.code == EXIT_NO_PATH:
-            text = verdict(outcome.result)
+            text = verdict(outcome.result) + (f"; {outcome.margin}" if outcome.margin else "")
             node = ET.SubElement(case, "failure", message=text, type="no_path")
             evidence = {k: outcome.result.get(k) for k in ("proof", "diagnosis")}
             node.text = json.dumps(evidence, indent=1, default=str)
         elif outcome.code == EXIT_UNDECIDED:
-            text = verdict(outcome.result)
+            text = verdict(outcome.result) + (f"; {outcome.margin}" if outcome.margin else "")
             kind = "skipped" if undecided_ok else "error"
             node = ET.SubElement(case, kind, message=text, type="undecided")
             node.text = json.dumps(outcome.result.get("undecided"), indent=1, default=str)
         else:
             out = ET.SubElement(case, "system-out")
-            out.text = verdict(outcome.result)
+            out.text = verdict(outcome.result) + (f"; {outcome.margin}" if outcome.margin else "")
     root = ET.Element("testsuites")
     root.append(suite)
     ET.indent(root)

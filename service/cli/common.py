@@ -34,6 +34,8 @@ class Outcome:
     seconds: float = 0.0
     request: dict[str, Any] | None = None
     output: Any = None
+    margin: str = ""
+    """``pcg check --margin``: the margin probe's phrase (its verdict sets ``code``)."""
 
 
 def load_request(
