@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import signal
 import subprocess
 import sys
 import uuid
@@ -19,7 +20,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from conftest import ROOT, Server, quick_request, slow_request, wait_until
+from conftest import FINISHED, ROOT, Server, quick_request, slow_request, wait_until
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -83,15 +84,21 @@ def partial_files(directory: Path) -> list[Path]:
 
 @pytest.fixture(scope="module")
 def floor_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    """One worker; its data dir on a 24 MiB tmpfs with a 4 MiB free-space floor. A partial
-    file of a crashed write is planted before it starts (its start-up must remove it)."""
+    """One worker (no retry after a crash); its data dir on a 24 MiB tmpfs with a 4 MiB
+    free-space floor. A partial file of a crashed write is planted before it starts (its
+    start-up must remove it)."""
     base = tmp_path_factory.mktemp("floor")
     with tmpfs(base / "disk", "24m") as disk:
         planted = disk / "data" / "jobs" / str(uuid.uuid4()) / ".archive.mcap.1.2.tmp"
         planted.parent.mkdir(parents=True)
         planted.write_bytes(b"half an archive")
         server = Server(
-            disk / "data", base / "server.log", workers=1, min_free_bytes=4 * MiB, retry_after=7
+            disk / "data",
+            base / "server.log",
+            workers=1,
+            min_free_bytes=4 * MiB,
+            retry_after=7,
+            worker_retries=0,
         )
         try:
             server.start(timeout=LOADED)
@@ -313,3 +320,27 @@ def test_healthz_needs_no_disk_write(floor_server: Server) -> None:
         assert resp.status_code == 200 and resp.json()["status"] == "degraded"
     finally:
         ballast.unlink()
+
+
+def test_a_job_whose_worker_dies_while_writing_keeps_no_file(floor_server: Server) -> None:
+    """SIGKILL the worker once it reports the archive stage (its plan is written, the archive
+    is being written): the job fails and its folder holds neither the plan nor a partial
+    archive. A job that slipped through to success first is tried again (at most 3 times)."""
+    for _ in range(3):
+        job = floor_server.submit(quick_request())
+        pid = floor_server.worker_of(job["id"], timeout=LOADED)
+        floor_server.wait(
+            job["id"],
+            lambda j: j["progress"]["stage"] == "archive" or j["status"] in FINISHED,
+            timeout=LOADED,
+            interval=0.005,
+        )
+        os.kill(pid, signal.SIGKILL)
+        job = floor_server.wait(job["id"], timeout=LOADED)
+        if job["status"] == "failed":
+            break
+    assert job["status"] == "failed", job
+    assert "died" in job["error"] and "giving up" in job["error"], job
+    folder = floor_server.data_dir / "jobs" / job["id"]
+    assert not folder.exists() or list(folder.iterdir()) == []
+    assert partial_files(floor_server.data_dir) == []
