@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -92,9 +91,6 @@ def outcome(report: dict[str, Any]) -> dict[str, Any]:
     return {k: report[k] for k in ("ranges", "thresholds", "message")} | {"probes": probes}
 
 
-_first_report: dict[str, Any] = {}
-
-
 def test_report_agrees_with_the_probes_plans(server: Server) -> None:
     started = time.monotonic()
     margin = submit(server, MARGIN)
@@ -104,7 +100,6 @@ def test_report_agrees_with_the_probes_plans(server: Server) -> None:
     print(f"\nmargin: {len(done['probes'])} probes, {time.monotonic() - started:.1f} s")
     assert done["status"] == "succeeded", done
     report = done["report"]
-    _first_report.update(report)
 
     values = [p["value"] for p in report["probes"]]
     assert values == sorted(values) == [p["value"] for p in sorted(done["probes"], key=_value)]
@@ -140,6 +135,9 @@ def test_report_agrees_with_the_probes_plans(server: Server) -> None:
             if r["low"] <= probe["value"] <= r["high"]:
                 assert r["status"] in ("undecided", named[probe["status"]]), (probe, r)
     assert server.client.post(f"/v1/margins/{margin['id']}/cancel").status_code == 409
+    plot = server.client.get(done["links"]["plot"])
+    assert plot.status_code == 200 and plot.headers["content-type"].startswith("image/svg+xml")
+    assert "<svg" in plot.text and 'id="exchanges"' in plot.text
 
 
 def _value(probe: dict[str, Any]) -> float:
@@ -175,6 +173,8 @@ def test_token_and_body_size_as_for_jobs(server: Server) -> None:
     assert bare.status_code == 401
     huge = {**MARGIN, "request": {**CONE, "pad": "x" * 2_000_000}}
     assert server.client.post("/v1/margins", json=huge).status_code == 413
+    text = server.client.post("/v1/margins", content=b"{}", headers={"Content-Type": "text/plain"})
+    assert text.status_code == 415
     missing = "00000000-0000-4000-8000-000000000000"
     assert server.client.get(f"/v1/margins/{missing}").status_code == 404
     assert server.client.post(f"/v1/margins/{missing}/cancel").status_code == 404
@@ -188,49 +188,61 @@ def test_cancel_stops_the_margin_and_its_probe_jobs(server: Server) -> None:
     )
     resp = server.client.post(f"/v1/margins/{margin['id']}/cancel")
     assert resp.status_code == 200 and resp.json()["status"] == "canceled"
+    asked = time.monotonic()
     job_ids = [p["job_id"] for p in running["probes"] if p["job_id"]]
-    for job_id in job_ids:
-        job = server.wait(job_id, timeout=LOADED)
-        assert job["status"] == "canceled", job
+    for job_id in job_ids:  # canceled in the margin's own transaction
+        job = server.job(job_id)
+        assert job["status"] == "canceled" and job["error"] == "canceled with its margin", job
     wait_until(
         lambda: server.client.get("/healthz").json()["workers"]["busy"] == 0,
         LOADED,
         "the canceled probes' workers to be free",
     )
+    print(f"\ncancel: the probes' workers were free {time.monotonic() - asked:.2f} s after")
     time.sleep(0.5)  # a coordinator tick or two: no new round for a canceled margin
     after = margin_of(server, margin["id"])
     assert after["status"] == "canceled" and after["report"] is None
     assert [p["job_id"] for p in after["probes"] if p["job_id"]] == job_ids
     again = server.client.post(f"/v1/margins/{margin['id']}/cancel")
     assert again.status_code == 200 and again.json()["status"] == "canceled"
+    assert server.client.get(after["links"]["plot"]).status_code == 409
 
 
-def test_sigkill_mid_margin_then_restart_gives_the_same_report(
-    server: Server, tmp_path: Path
-) -> None:
-    if not _first_report:
-        pytest.skip("needs the uninterrupted report of test_report_agrees_with_the_probes_plans")
-    data_dir = tmp_path / "data"
-    first = Server(data_dir, tmp_path / "first.log").start()
+def test_sigkill_mid_margin_then_restart_gives_the_same_report(server: Server) -> None:
+    """Last in the module: it kills the module's server, then serves its data dir again.
+
+    A cheap margin below the threshold (three proofs, two side by side and one queued), run
+    once uninterrupted for reference, then again with the server killed after its first answer.
+    """
+    cheap = {**MARGIN, "range": [0.4, 0.55], "precision": 0.1, "levels": 3}
+    reference = wait_margin(server, submit(server, cheap)["id"])
+    assert reference["status"] == "succeeded", reference
+    assert [p["status"] for p in reference["report"]["probes"]] == ["no_path"] * 3
+    begun = time.monotonic()
+    margin = submit(server, cheap)
+    wait_margin(
+        server,
+        margin["id"],
+        lambda m: (
+            any(p["answer"] for p in m["probes"])
+            and any(p["job_status"] in ("queued", "running") for p in m["probes"])
+        ),
+    )
+    server.kill()
+    killed = time.monotonic()
+    again = Server(server.data_dir, server.log_path, **server.settings).start()
     try:
-        margin = submit(first, MARGIN)
-        # Kill once one probe has an answer and another one is still planning.
-        wait_margin(
-            first,
-            margin["id"],
-            lambda m: (
-                any(p["answer"] for p in m["probes"])
-                and any(p["job_status"] in ("queued", "running") for p in m["probes"])
-            ),
-        )
-        first.kill()
-    finally:
-        first.client.close()
-    again = Server(data_dir, tmp_path / "again.log").start()
-    try:
+        restarted = time.monotonic()
         done = wait_margin(again, margin["id"])
+        print(
+            f"\nrestart: killed {killed - begun:.1f} s after the POST, up again in"
+            f" {restarted - killed:.1f} s, finished {time.monotonic() - restarted:.1f} s later"
+        )
         assert done["status"] == "succeeded", done
-        assert outcome(done["report"]) == outcome(_first_report)
+        assert outcome(done["report"]) == outcome(reference["report"])
+        jobs = [again.job(p["job_id"]) for p in done["probes"]]
+        assert all(j["status"] == "succeeded" for j in jobs), jobs
+        assert len({p["job_id"] for p in done["probes"]}) == 3  # one job per value, no duplicate
     finally:
         again.stop()
         again.client.close()

@@ -24,12 +24,11 @@ from schemas.http import ErrorResponse, ValidationErrorResponse
 from schemas.jobs import JobStatus
 from schemas.margin import MarginReport, MarginRequest
 from schemas.margin_api import Margin, MarginLinks, MarginProbeLinks, MarginProbeState
-from service.api.deps import SchedulerDep, SettingsDep, StoreDep
+from service.api import disk_full
+from service.api.deps import SchedulerDep, SettingsDep, StoreDep, require_json_body
 from service.jobs.margins import MarginCoordinator, probe_answer
 from service.jobs.store import JobStore, MarginRecord
 from service.settings import Settings
-
-PLOT_FILE = "plot.svg"
 
 
 @asynccontextmanager
@@ -71,6 +70,7 @@ _NOT_FOUND: Responses = {404: {"model": ErrorResponse, "description": "No margin
     status_code=202,
     summary="Submit a design margin",
     response_description="The margin, queued; its URL is in the Location header.",
+    dependencies=[Depends(require_json_body)],
     responses={
         202: {
             "headers": {
@@ -79,12 +79,14 @@ _NOT_FOUND: Responses = {404: {"model": ErrorResponse, "description": "No margin
         },
         400: {"model": ErrorResponse, "description": "Unreadable body (not UTF-8 text)."},
         413: {"model": ErrorResponse, "description": "Body over the size limit."},
+        415: {"model": ErrorResponse, "description": "The body is not sent as application/json."},
         422: {"model": ValidationErrorResponse, "description": "Invalid margin request."},
         429: {
             "model": ErrorResponse,
             "description": "The job queue is full.",
             "headers": {"Retry-After": {"description": "Seconds.", "schema": {"type": "integer"}}},
         },
+        **disk_full.RESPONSES,
     },
 )
 def submit_margin(
@@ -102,6 +104,7 @@ def submit_margin(
     except InvalidRequest as exc:
         # The base request is a field of the body: name it as such (request.start, ...).
         raise type(exc)(f"request.{exc.field}", exc.reason) from None
+    disk_full.ensure_free_space(settings)  # 507 below the free-space floor
     if store.counts()["queued"] >= settings.max_queue:
         raise HTTPException(
             status_code=429,
@@ -143,6 +146,28 @@ def cancel_margin(margin_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> 
         raise HTTPException(status_code=409, detail=f"the margin has already {before.value}")
     scheduler.notify()  # the workers of its running probe jobs are stopped within a tick
     return margin_view(store, record)
+
+
+@router.get(
+    "/{margin_id}/plot.svg",
+    summary="Exchanges and bound against the varied parameter, ranges shaded",
+    response_model=None,
+    response_class=Response,  # media types are documented per status code
+    responses={
+        200: {"content": {"image/svg+xml": {"schema": {"type": "string"}}}, "description": "SVG."},
+        **_NOT_FOUND,
+        409: {"model": ErrorResponse, "description": "The margin has not succeeded (yet)."},
+    },
+)
+def get_plot(margin_id: UUID, store: StoreDep) -> Response:
+    """Drawn from the stored report on every request (a small picture; no file to keep)."""
+    from service.archive.margin_plot import render_margin_svg
+
+    record = _find(store, margin_id)
+    if record.status != JobStatus.succeeded or record.report is None:
+        raise HTTPException(status_code=409, detail=_not_ready(record))
+    svg = render_margin_svg(json.loads(record.report))
+    return Response(svg, media_type="image/svg+xml")
 
 
 # --- helpers ------------------------------------------------------------------------------
