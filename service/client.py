@@ -143,7 +143,7 @@ class PlanningClient:
             if job["status"] in FINISHED:
                 return job
             if give_up is not None and time.monotonic() + interval > give_up:
-                raise ServiceError(url, f"still {job['status']} after {deadline:g} s")
+                raise ServiceError(url, f"still {job['status']} at the deadline ({deadline:.3g} s)")
             time.sleep(interval)
             interval = min(MAX_POLL, interval * 1.5)
 

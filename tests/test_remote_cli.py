@@ -29,6 +29,7 @@ from plan_checker import assert_valid_plan  # noqa: E402
 from tunnels import GAP, STRAIGHT  # noqa: E402
 
 from service.cli import main  # noqa: E402
+from service.client import PlanningClient, ServiceError  # noqa: E402
 
 _spec = importlib.util.spec_from_file_location(
     "service_conftest", ROOT / "tests/service/conftest.py"
@@ -297,3 +298,44 @@ def test_a_full_queue_is_retried_after_retry_after(server, tmp_path):
     created = sorted(datetime.fromisoformat(j["created_at"]).timestamp() for j in jobs)
     gaps = [later - earlier for earlier, later in zip(created, created[1:], strict=False)]
     assert max(gaps) >= 0.95, gaps
+
+
+def test_client_gives_up_on_an_unreachable_server_with_growing_delays():
+    url = f"http://127.0.0.1:{service_conftest.free_port()}"
+    delays: list[float] = []
+    client = PlanningClient(url, retry_for=1.0, on_retry=lambda u, r, d: delays.append(d))
+    with client, pytest.raises(ServiceError) as failure:
+        client.job("00000000-0000-0000-0000-000000000000")
+    assert failure.value.url == f"{url}/v1/jobs/00000000-0000-0000-0000-000000000000"
+    assert "cannot reach the server" in failure.value.reason
+    assert failure.value.reason.endswith("gave up after 1 s")
+    assert delays[:2] == [0.25, 0.5] and sum(delays) <= 1.0 + 1e-9, delays
+
+
+def test_client_waits_and_names_the_url_and_reason(server):
+    request = {**GOOD, "friction": 0.55}
+    with PlanningClient(server.url, TOKEN) as client:
+        job = client.submit(request, salt="client")
+        assert client.submit(request, salt="client")["id"] == job["id"]  # the same key
+        with pytest.raises(ServiceError, match="at the deadline"):
+            client.wait(job["id"], deadline=0.0)  # planning takes longer than one request
+        assert client.wait(job["id"])["status"] == "succeeded"
+        assert_valid_plan(request, client.plan(job["id"]))
+        with pytest.raises(ServiceError) as failure:
+            client.cancel(job["id"])
+        assert failure.value.status == 409
+        expected = f"{server.url}/v1/jobs/{job['id']}/cancel: 409 the job has already succeeded"
+        assert str(failure.value) == expected
+    with PlanningClient(server.url) as anonymous, pytest.raises(ServiceError) as failure:
+        anonymous.job(job["id"])
+    assert failure.value.status == 401
+
+
+def test_deadline_gives_up_on_a_job_not_finished(server, tmp_path, capsys, token_env):
+    (name,) = _designs(tmp_path, "deadline-")[:1]
+    remote = ["--server", server.url, "--token-env", TOKEN_ENV, "--salt", "deadline"]
+    assert main(["check", *remote, "--deadline", "0", name]) == 2
+    assert capsys.readouterr().err == ("--deadline: must be a positive number of seconds, not 0\n")
+    assert main(["check", *remote, "--deadline", "0.001", name]) == 1
+    out = capsys.readouterr().out
+    assert out.startswith(f"ERROR {name}: {server.url}/v1/jobs/") and "at the deadline" in out

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Iterator
 from datetime import datetime
 from pathlib import Path
@@ -52,6 +53,13 @@ def add_server_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="how long each call retries an unreachable, busy or failing server (default 120)",
     )
+    group.add_argument(
+        "--deadline",
+        type=float,
+        default=3600.0,
+        metavar="S",
+        help="give up on jobs not finished S seconds after the command started (default 3600)",
+    )
 
 
 def open_client(args: argparse.Namespace, command: str) -> PlanningClient:
@@ -63,8 +71,9 @@ def open_client(args: argparse.Namespace, command: str) -> PlanningClient:
         token = token_from_env(args.token_env)
     except KeyError as exc:
         raise UsageError(str(exc.args[0])) from None
-    if not args.retry_for > 0:
-        raise UsageError(f"--retry-for: must be positive, not {args.retry_for:g}")
+    for flag, value in (("--retry-for", args.retry_for), ("--deadline", args.deadline)):
+        if not 0 < value < float("inf"):
+            raise UsageError(f"{flag}: must be a positive number of seconds, not {value:g}")
 
     def on_retry(url: str, reason: str, delay: float) -> None:
         sys.stderr.write(f"{command}: {url}: {reason}; retrying in {delay:.2g} s\n")
@@ -82,6 +91,7 @@ def check_remotely(
     """Submit every design first (the server plans them side by side), then yield their
     outcomes in the files' order as each job finishes. ``cad`` reads ``*.dxf`` designs (the
     request sent is the JSON document, as ``pcg convert`` writes it)."""
+    give_up = time.monotonic() + args.deadline
     submitted: list[Outcome | str] = []
     for name in names:
         try:
@@ -91,7 +101,7 @@ def check_remotely(
             continue
         submitted.append(_submit(client, document, args.salt))
     for item in submitted:
-        yield item if isinstance(item, Outcome) else _finish(client, item)
+        yield item if isinstance(item, Outcome) else _finish(client, item, give_up)
 
 
 def plan_remotely(
@@ -101,10 +111,11 @@ def plan_remotely(
     archive and picture to those files."""
     from service.client import ServiceError
 
+    give_up = time.monotonic() + args.deadline
     submitted = _submit(client, with_certify(document, args.certify), args.salt)
     if isinstance(submitted, Outcome):
         return submitted
-    outcome = _finish(client, submitted)
+    outcome = _finish(client, submitted, give_up)
     if outcome.result is None:
         return outcome
     try:
@@ -136,12 +147,13 @@ def _submit(client: PlanningClient, document: dict[str, Any], salt: str) -> Outc
         return Outcome(EXIT_FAILED, error=str(exc))
 
 
-def _finish(client: PlanningClient, job_id: str) -> Outcome:
-    """Wait for the job and download its plan: the outcome as the local planner gives it."""
+def _finish(client: PlanningClient, job_id: str, give_up: float) -> Outcome:
+    """Wait for the job until the monotonic time ``give_up`` and download its plan: the
+    outcome as the local planner gives it."""
     from service.client import ServiceError
 
     try:
-        job = client.wait(job_id)
+        job = client.wait(job_id, max(0.0, give_up - time.monotonic()))
         if job["status"] != "succeeded":
             error = str(job.get("error") or job["status"])
             if error.startswith("invalid request:"):
