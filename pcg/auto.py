@@ -100,7 +100,7 @@ def plan_auto(planning: Planning, problem: PlanInput, persist: bool = False) -> 
     stats.subcubes = len(out_boxes)
     stats.graph_nodes = int((search.depth >= 0).sum()) + 2
     stats.graph_edges = int((search.parent >= 0).sum())
-    cells_with_boxes = {tuple(w) for w in np.unique(boxes.wall, axis=0).tolist()}
+    cells_with_boxes = _distinct_walls(boxes.wall)
     used = [i for i in usable if sets[i].cell.walls in cells_with_boxes]
     reached = np.flatnonzero(search.depth >= 0)
     return GaitSearch(chosen.path, out_boxes, used, graph, boxes.wall, reached)
@@ -265,8 +265,19 @@ def _needs(
 
 
 def _reached_cells(boxes: GridBoxes, search: FibreSearch) -> set[tuple[int, int, int]]:
-    reached = search.depth >= 0
-    return {wall_triple(w) for w in np.unique(boxes.wall[reached], axis=0).tolist()}
+    return _distinct_walls(boxes.wall[search.depth >= 0])
+
+
+def _distinct_walls(wall: np.ndarray) -> set[tuple[int, int, int]]:
+    """The distinct wall triples of (M, 3) rows (one integer key per row: np.unique over rows
+    sorts them lexicographically, many times slower)."""
+    if not wall.shape[0]:
+        return set()
+    base = np.int64(wall.max()) + 1
+    keys = (wall[:, 0].astype(np.int64) * base + wall[:, 1]) * base + wall[:, 2]
+    distinct = np.unique(keys)
+    rows = np.stack([distinct // (base * base), distinct // base % base, distinct % base], 1)
+    return {wall_triple(w) for w in rows.tolist()}
 
 
 def _search_level(

@@ -180,11 +180,16 @@ def box_reach_radius(
     w = list(walls)
     ends = np.stack([lower, upper], axis=-1)  # (N, 3, 2)
     local = ends - tunnel.offset[w][None, :, None]
-    pts = tunnel.start[w][None, :, None, :] + local[..., None] * tunnel.tangent[w][None, :, None, :]
+    start, tangent = tunnel.start[w], tunnel.tangent[w]
+    # Planar x and y of each limb's two corner points (N, 3, 2), one coordinate at a time
+    # (the same arithmetic as a (N, 3, 2, 2) array, without einsum's overhead).
+    px = start[None, :, None, 0] + local * tangent[None, :, None, 0]
+    py = start[None, :, None, 1] + local * tangent[None, :, None, 1]
 
     def sq(l: int, m: int) -> np.ndarray:  # (N, 2, 2): ends of limb l against ends of limb m
-        d = pts[:, l, :, None, :] - pts[:, m, None, :, :]
-        return np.einsum("nijk,nijk->nij", d, d)
+        dx = px[:, l, :, None] - px[:, m, None, :]
+        dy = py[:, l, :, None] - py[:, m, None, :]
+        return dx * dx + dy * dy
 
     d01, d02, d12 = sq(0, 1), sq(0, 2), sq(1, 2)
     worst = np.zeros(lower.shape[0])

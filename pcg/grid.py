@@ -123,12 +123,20 @@ def _pair_table(
     return ok
 
 
+# A wall triple's boxes are collected in a dense boolean table over its cells' index ranges
+# when the table stays below this many entries (else as index lists, de-duplicated by sorting).
+DENSE_TABLE_LIMIT = 20_000_000
+
+
 def enumerate_boxes(
     tunnel: Tunnel, sets: list[FeasibleSet], grids: list[AxisGrid], radius: float, max_boxes: int
 ) -> GridBoxes | None:
-    """All grid boxes lying in some gait-feasible set; None when more than ``max_boxes``."""
+    """All grid boxes lying in some gait-feasible set; None when more than ``max_boxes``.
+
+    Boxes come grouped by wall triple (in the order the sets first name it), each group in
+    lexicographic order of its cell indices."""
     margin = EQUILIBRIUM_MARGIN * radius
-    found: dict[tuple[int, int, int], list[np.ndarray]] = {}
+    groups: dict[tuple[int, int, int], list[tuple[FeasibleSet, list[np.ndarray], np.ndarray]]] = {}
     total = 0
     for fset in sets:
         o = fset.orientation
@@ -146,26 +154,22 @@ def enumerate_boxes(
             continue
         pair_a = _pair_table(fset, b, o, a, cand[o], cand[a], grids, margin)  # limbs o, a
         pair_b = _pair_table(fset, a, o, b, cand[o], cand[b], grids, margin)  # limbs o, b
-        io, ia, ib = np.nonzero(pair_a[:, :, None] & pair_b[:, None, :])
-        if not io.size:
+        # (cand[o], cand[a], cand[b]) table, axes put back in limb order 0, 1, 2.
+        inside = np.transpose(pair_a[:, :, None] & pair_b[:, None, :], np.argsort([o, a, b]))
+        count = int(np.count_nonzero(inside))
+        if not count:
             continue
-        idx = np.empty((io.size, 3), dtype=np.int64)
-        idx[:, o], idx[:, a], idx[:, b] = cand[o][io], cand[a][ia], cand[b][ib]
-        total += idx.shape[0]
+        total += count
         if total > 4 * max_boxes:
             return None
-        found.setdefault(walls, []).append(idx)
+        groups.setdefault(walls, []).append((fset, cand, inside))
     index_parts, lo_parts, hi_parts, lift_parts, wall_parts = [], [], [], [], []
     kept = 0
-    base = np.int64(max(g.lower.shape[0] for g in grids))
-    for walls, parts in found.items():
-        idx = np.concatenate(parts)
-        keys = (idx[:, 0] * base + idx[:, 1]) * base + idx[:, 2]
-        _, first = np.unique(keys, return_index=True)
-        idx = idx[first]
+    for walls, members in groups.items():
+        idx = _group_indices(members)
         lo = np.stack([grids[x].lower[idx[:, x]] for x in range(3)], axis=1)
         hi = np.stack([grids[x].upper[idx[:, x]] for x in range(3)], axis=1)
-        cell = next(s.cell for s in sets if s.cell.walls == walls)
+        cell = members[0][0].cell
         lift = _liftable(tunnel, cell, radius, lo, hi, margin)
         keep = lift.sum(axis=1) >= 2
         kept += int(keep.sum())
@@ -188,6 +192,35 @@ def enumerate_boxes(
         np.concatenate(lift_parts),
         np.concatenate(wall_parts),
     )
+
+
+def _group_indices(
+    members: list[tuple[FeasibleSet, list[np.ndarray], np.ndarray]],
+) -> np.ndarray:
+    """Distinct cell indices (K, 3), sorted lexicographically, of the boxes of one wall triple's
+    sets (each set: its candidate cells per limb and its table over them)."""
+    first = [np.min([m[1][x][0] for m in members]) for x in range(3)]
+    last = [np.max([m[1][x][-1] for m in members]) for x in range(3)]
+    shape = tuple(int(last[x] - first[x] + 1) for x in range(3))
+    if len(members) > 1 and int(np.prod(shape)) > DENSE_TABLE_LIMIT:
+        parts = []
+        for _, cand, inside in members:
+            i0, i1, i2 = np.nonzero(inside)
+            parts.append(np.stack([cand[0][i0], cand[1][i1], cand[2][i2]], axis=1))
+        idx = np.concatenate(parts)
+        base = np.int64(max(last) + 1)
+        keys = (idx[:, 0] * base + idx[:, 1]) * base + idx[:, 2]
+        _, unique = np.unique(keys, return_index=True)
+        return idx[unique]
+    if len(members) == 1:
+        _, cand, inside = members[0]
+        i0, i1, i2 = np.nonzero(inside)
+        return np.stack([cand[0][i0], cand[1][i1], cand[2][i2]], axis=1).astype(np.int64)
+    table = np.zeros(shape, bool)
+    for _, cand, inside in members:
+        table[np.ix_(cand[0] - first[0], cand[1] - first[1], cand[2] - first[2])] |= inside
+    i0, i1, i2 = np.nonzero(table)
+    return np.stack([i0 + first[0], i1 + first[1], i2 + first[2]], axis=1).astype(np.int64)
 
 
 def _liftable(tunnel, cell, radius, lo, hi, margin, chunk: int = 200_000) -> np.ndarray:
