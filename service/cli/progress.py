@@ -78,16 +78,22 @@ class ProgressLine(contextlib.AbstractContextManager["ProgressLine"]):
         """Show ``stage`` at ``fraction`` (in [0, 1]) of it."""
         if self._progress is None or self._task is None:
             return
-        changed, self._stage = stage != self._stage, stage
+        self._stage = stage
         completed = min(1.0, max(0.0, float(fraction)))
-        # Drawn at once when the stage changes, so that even a short stage shows.
+        for task in self._progress.tasks:
+            if task.id == self._task:
+                # A stage that reached 100% finished the task for rich (a frozen clock, no
+                # spinner); the next stage starts over.
+                task.finished_time = None
+        # Drawn at once (the planner reports a few dozen times per plan), so that even a
+        # short stage shows; the refresh thread only keeps the clock and spinner moving.
         self._progress.update(
-            self._task, completed=completed, description=self._description(), refresh=changed
+            self._task, completed=completed, description=self._description(), refresh=True
         )
 
     def relabel(self, label: str) -> None:
         """Name what is being planned now (a design of ``check``); the stage starts over."""
-        self._label, self._stage = label, ""
+        self._label = label
         self.update("starting", 0.0)
 
     def write(self, line: str, stream: TextIO | None = None) -> None:
