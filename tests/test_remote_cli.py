@@ -29,6 +29,7 @@ from plan_checker import assert_valid_plan  # noqa: E402
 from tunnels import GAP, STRAIGHT  # noqa: E402
 
 from service.cli import main  # noqa: E402
+from service.cli.check import design_files  # noqa: E402
 from service.client import PlanningClient, ServiceError  # noqa: E402
 
 _spec = importlib.util.spec_from_file_location(
@@ -136,7 +137,7 @@ def token_env(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def _designs(directory: Path, prefix: str = "") -> list[str]:
     names = []
-    for stem, design in (("good", GOOD), ("no-path", NO_PATH), ("invalid", INVALID)):
+    for stem, design in (("1-good", GOOD), ("2-no-path", NO_PATH), ("3-invalid", INVALID)):
         path = directory / f"{prefix}{stem}.tunnel.json"
         path.write_text(json.dumps(design))
         names.append(str(path))
@@ -199,16 +200,17 @@ def test_remote_check_prints_and_exits_as_the_local_check(
         ("error", "invalid"),
     ]
 
-    # The same check again (a retried CI job): the same jobs answer, nothing is planned again.
+    # The same check again (a retried CI job), given the designs' directory: the same jobs
+    # answer, nothing is planned again.
     before = {j["id"]: j["attempts"] for j in _jobs(server)}
     assert len(before) == 2  # the invalid design never became a job
-    assert main(["check", *remote_args, *names]) == 1
+    assert main(["check", *remote_args, str(module.designs)]) == 1
     assert _lines(capsys.readouterr().out) == _lines(local_out)
     assert {j["id"]: j["attempts"] for j in _jobs(server)} == before
 
 
 def test_remote_plan_downloads_plan_archive_and_svg(module, server, tmp_path, capsys, token_env):
-    request = tmp_path / "good.tunnel.json"
+    request = tmp_path / "1-good.tunnel.json"
     request.write_text(json.dumps(GOOD))
     out, mcap, svg = tmp_path / "plan.json", tmp_path / "plan.mcap", tmp_path / "plan.svg"
     remote = ["--server", server.url, "--token-env", TOKEN_ENV]
@@ -339,3 +341,16 @@ def test_deadline_gives_up_on_a_job_not_finished(server, tmp_path, capsys, token
     assert main(["check", *remote, "--deadline", "0.001", name]) == 1
     out = capsys.readouterr().out
     assert out.startswith(f"ERROR {name}: {server.url}/v1/jobs/") and "at the deadline" in out
+
+
+def test_a_directory_stands_for_its_designs(tmp_path, capsys):
+    for name in ("sub/b.tunnel.json", "a.tunnel.dxf", "a.tunnel.json", "notes.json", "c.DXF"):
+        (tmp_path / name).parent.mkdir(exist_ok=True)
+        (tmp_path / name).write_text("{}")
+    # a.tunnel.json is the sidecar of the drawing a.tunnel.dxf, not a design of its own.
+    expected = [str(tmp_path / n) for n in ("a.tunnel.dxf", "c.DXF", "sub/b.tunnel.json")]
+    assert design_files([str(tmp_path), "x.json"]) == [*expected, "x.json"]
+    (tmp_path / "empty").mkdir()
+    assert main(["check", str(tmp_path / "empty")]) == 2
+    err = capsys.readouterr().err
+    assert err == f"{tmp_path / 'empty'}: no designs (*.tunnel.json, *.dxf) in this directory\n"

@@ -33,7 +33,12 @@ from service.cli.remote import add_server_arguments, check_remotely, open_client
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c = sub.add_parser("check", help="plan tunnel designs; exit 0 only if all are traversable")
-    c.add_argument("files", nargs="+", metavar="FILE")
+    c.add_argument(
+        "files",
+        nargs="+",
+        metavar="FILE",
+        help="a design (JSON request or DXF drawing), or a directory: its *.tunnel.json and *.dxf",
+    )
     c.add_argument("--junit", metavar="REPORT.xml", help="write a JUnit XML report")
     c.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
     c.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
@@ -50,7 +55,10 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    names = list(args.files)
+    try:
+        names = design_files(args.files)
+    except UsageError as exc:
+        return fail(EXIT_INVALID, str(exc))
     try:
         margin = parse_margin_flag(args.margin)
     except UsageError as exc:
@@ -116,6 +124,27 @@ def parse_margin_flag(text: str | None) -> tuple[str, float] | None:
     if not (value > 0 and value < float("inf")):
         raise UsageError(f"margin: the amount must be a positive number, got {amount!r}")
     return field, value
+
+
+def design_files(arguments: Sequence[str]) -> list[str]:
+    """The designs to check: files as given, and for a directory its ``*.tunnel.json`` and
+    ``*.dxf`` files at any depth, sorted (a ``*.tunnel.json`` that is a drawing's sidecar is
+    not a design of its own). A directory without designs is a UsageError: a CI job given the
+    wrong one must not pass on no designs."""
+    names: list[str] = []
+    for argument in arguments:
+        directory = Path(argument)
+        if not directory.is_dir():
+            names.append(argument)
+            continue
+        drawings = {p for p in directory.rglob("*") if p.suffix.lower() == ".dxf" and p.is_file()}
+        sidecars = {d.with_suffix(".json") for d in drawings}
+        requests = {p for p in directory.rglob("*.tunnel.json") if p.is_file()} - sidecars
+        found = sorted(drawings | requests)
+        if not found:
+            raise UsageError(f"{argument}: no designs (*.tunnel.json, *.dxf) in this directory")
+        names.extend(str(p) for p in found)
+    return names
 
 
 def check_processes(workers: int, designs: int) -> int:
