@@ -75,7 +75,7 @@ def test_cone_is_impassable_up_to_tan_10_degrees(tmp_path, capsys):
     assert "traversable for friction >= 0.33 (proven impassable <= 0.17)" in out
     picture = where.read_text()
     assert 'id="blocked-2"' in picture and 'id="blocked-5"' in picture
-    assert "friction 0.17" in picture
+    assert "friction 0.17: proven impassable (cells of" in picture
     drawn = plot.read_text()
     assert 'id="exchanges"' in drawn and 'id="impassable"' in drawn and 'id="range-0"' in drawn
 

@@ -37,8 +37,10 @@ def render_margin_svg(report: dict[str, Any]) -> str:
         width = high - low
         for k, r in enumerate(report["ranges"]):
             shade = _SHADE[r["status"]]
-            # A single-probe range still gets a visible sliver.
-            a, b = r["low"], max(r["high"], r["low"] + 0.004 * width)
+            # A single-probe range still gets a visible sliver around its value.
+            a, b = r["low"], r["high"]
+            if b - a < 0.01 * width:
+                a, b = a - 0.005 * width, b + 0.005 * width
             ax.axvspan(
                 a,
                 b,
@@ -88,8 +90,9 @@ def render_margin_svg(report: dict[str, Any]) -> str:
             )
         for k, (a, b) in enumerate(report["thresholds"]):
             ax.axvline(0.5 * (a + b), color="#444444", ls=":", lw=0.9, gid=f"threshold-{k}")
-        ax.set_xlim(low, high)
-        ax.set_ylim(bottom=0)
+        ax.set_xlim(low - 0.02 * width, high + 0.02 * width)
+        heights = [p["exchanges"] for p in found] + [p["lower_bound"] for p in bounded]
+        ax.set_ylim(0, 1.12 * max(heights, default=1) + 1)
         ax.set_xlabel(name)
         ax.set_ylabel("foothold exchanges")
         ax.set_title(str(report["message"]), fontsize=9)

@@ -359,11 +359,12 @@ def write_break_svg(
     request = probe_request(document, report.vary, probe.value)
     name = report.vary.replace("_", " ")
     if run.result is None:
-        result = {"status": "no_path", "steps": []}
-        title = f"{name} {probe.value:g}: refused ({one_line(run.refused, 80)})"
+        result: dict[str, Any] = {"status": "no_path", "steps": []}
+        title = f"{name} {probe.value:g}: refused ({run.refused.split(':')[0]} infeasible)"
     else:
         result = run.result
-        title = f"{name} {probe.value:g}: {one_line(verdict(result), 90)}"
+        resolution = float((result.get("proof") or {}).get("resolution", 0.0))
+        title = f"{name} {probe.value:g}: proven impassable (cells of {resolution:.3g})"
     path.write_text(render_plan_svg(request, result, title=title), encoding="utf-8")
 
 
