@@ -59,7 +59,7 @@ def cmd_gc(args: argparse.Namespace) -> int:
 
     def report(victim: Victim) -> None:
         what = "folder" if victim.orphan else "job"
-        print(f"{verb} {what} {victim.job_id}: {victim.reason}, {victim.bytes} bytes", flush=True)
+        print(f"{verb} {what} {victim.job_id}: {victim.reason}, {victim.size} bytes", flush=True)
 
     try:
         store = JobStore(data_dir / DB_FILE, exclusive=False)
@@ -69,7 +69,7 @@ def cmd_gc(args: argparse.Namespace) -> int:
             store.close()
     except (OSError, sqlite3.Error) as exc:
         return fail(EXIT_INVALID, f"pcg gc: data dir {data_dir}: {exc}")
-    freed = format_size(sum(v.bytes for v in victims))
+    freed = format_size(sum(v.size for v in victims))
     print(f"{verb} {len(victims)} job(s) or folder(s), {freed}")
     return 0
 

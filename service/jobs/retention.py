@@ -45,7 +45,7 @@ class Victim:
 
     job_id: str
     reason: str
-    bytes: int
+    size: int  # bytes of its folder
     orphan: bool = False
 
 
@@ -104,9 +104,10 @@ def tidy_at_startup(store: JobStore, jobs_dir: Path) -> int:
     removed = 0
     if not jobs_dir.is_dir():
         return 0
+    statuses = store.job_statuses()
     for folder in sorted(p for p in jobs_dir.iterdir() if p.is_dir()):
-        record = store.get(folder.name)
-        if record is None or record.status in (JobStatus.failed, JobStatus.canceled):
+        status = statuses.get(folder.name)
+        if status is None or status in (JobStatus.failed, JobStatus.canceled):
             discard_job_files(folder)
             removed += 1
         else:
@@ -142,7 +143,7 @@ class Sweeper:
                 log.exception("retention sweep failed")
                 continue
             if deleted:
-                freed = sum(v.bytes for v in deleted)
+                freed = sum(v.size for v in deleted)
                 log.info("retention: deleted %d job(s), %d bytes", len(deleted), freed)
 
 

@@ -698,7 +698,10 @@ class JobStore:
         return [(str(i), float(str(t))) for i, t in rows]
 
     def job_ids(self) -> set[str]:
-        return {str(i) for (i,) in self._read("SELECT id FROM jobs")}
+        return set(self.job_statuses())
+
+    def job_statuses(self) -> dict[str, JobStatus]:
+        return {str(i): JobStatus(str(s)) for i, s in self._read("SELECT id, status FROM jobs")}
 
     def delete_finished(self, job_id: str) -> bool:
         """Delete a finished job's row (never a queued or running one); whether it was deleted."""
