@@ -23,7 +23,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
 
-from pcg.errors import InfeasiblePosture
+from pydantic import ValidationError
+
+from pcg.errors import InfeasiblePosture, InvalidRequest
 from pcg.margin import next_values
 from pcg.validate import validate
 from schemas.convert import RequestLimits, request_to_input
@@ -187,14 +189,15 @@ class MarginCoordinator:
     ) -> None:
         """Create the probe's plan job, or record why its request is refused at this value."""
         document = probe_request(base, spec.vary, probe.value)
-        plan_request = PlanRequest.model_validate(document)
         try:
-            validate(request_to_input(plan_request, self._limits))
+            validate(request_to_input(PlanRequest.model_validate(document), self._limits))
         except InfeasiblePosture as exc:
             # The start or target is infeasible at this value: no gait exists (as pcg margin).
             self._store.refuse_probe(margin.id, probe.value, f"{exc.field}: {exc.reason}")
             return
-        canonical = json.dumps(plan_request.model_dump(mode="json"), sort_keys=True)
+        except (ValidationError, InvalidRequest):
+            pass  # invalid at this value in another way: its job fails, the value is undecided
+        canonical = json.dumps(document, sort_keys=True)
         digest = hashlib.sha256(canonical.encode()).hexdigest()
         # The key makes the creation idempotent: a server killed between creating the job and
         # recording it finds the same job again at its next start.

@@ -48,16 +48,22 @@ FINISHED = {"succeeded", "failed", "canceled"}
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    """One server for the module: two workers, a token, a walls limit of 8."""
+def servers(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[Server]]:
+    """The module's servers, the current one last: two workers, a token, a walls limit of 8.
+    The restart test kills it and serves its data dir again with a new one."""
     root = tmp_path_factory.mktemp("margins")
-    srv = Server(root / "data", root / "server.log", api_token=TOKEN, max_walls=8)
-    srv.start()
-    yield srv
-    try:
-        srv.stop()
-    finally:
-        srv.client.close()
+    started = [Server(root / "data", root / "server.log", api_token=TOKEN, max_walls=8).start()]
+    yield started
+    for srv in started:
+        try:
+            srv.stop()
+        finally:
+            srv.client.close()
+
+
+@pytest.fixture
+def server(servers: list[Server]) -> Server:
+    return servers[-1]
 
 
 def submit(server: Server, body: dict[str, Any]) -> dict[str, Any]:
@@ -180,8 +186,62 @@ def test_token_and_body_size_as_for_jobs(server: Server) -> None:
     assert server.client.post(f"/v1/margins/{missing}/cancel").status_code == 404
 
 
+def test_a_start_infeasible_at_a_value_is_no_path_without_a_job(server: Server) -> None:
+    # The start's pairs need mu > 0.05 or so: below, the probes are refused, as in pcg margin.
+    margin = submit(server, {**MARGIN, "range": [0.02, 0.05], "precision": 0.03, "levels": 2})
+    done = wait_margin(server, margin["id"])
+    assert done["status"] == "succeeded", done
+    for state in done["probes"]:
+        assert state["job_id"] is None and state["links"] is None and state["answer"] == "no_path"
+        assert state["reason"].startswith("start: not a gait-feasible posture"), state
+    report = done["report"]
+    assert all(p["refused"] and p["job_id"] is None for p in report["probes"])
+    assert report["ranges"] == [{"low": 0.02, "high": 0.05, "status": "impassable"}]
+
+
+def test_sigkill_mid_margin_then_restart_gives_the_same_report(
+    servers: list[Server],
+) -> None:
+    """Kills the module's server, then serves its data dir with a new one (the current one).
+
+    A cheap margin below the threshold (three proofs, two side by side and one queued), run
+    once uninterrupted for reference, then again with the server killed after its first answer.
+    """
+    server = servers[-1]
+    cheap = {**MARGIN, "range": [0.4, 0.55], "precision": 0.1, "levels": 3}
+    reference = wait_margin(server, submit(server, cheap)["id"])
+    assert reference["status"] == "succeeded", reference
+    assert [p["status"] for p in reference["report"]["probes"]] == ["no_path"] * 3
+    begun = time.monotonic()
+    margin = submit(server, cheap)
+    wait_margin(
+        server,
+        margin["id"],
+        lambda m: (
+            any(p["answer"] for p in m["probes"])
+            and any(p["job_status"] in ("queued", "running") for p in m["probes"])
+        ),
+    )
+    server.kill()
+    killed = time.monotonic()
+    again = Server(server.data_dir, server.log_path, **server.settings).start()
+    servers.append(again)
+    restarted = time.monotonic()
+    done = wait_margin(again, margin["id"])
+    print(
+        f"\nrestart: killed {killed - begun:.1f} s after the POST, up again in"
+        f" {restarted - killed:.1f} s, finished {time.monotonic() - restarted:.1f} s later"
+    )
+    assert done["status"] == "succeeded", done
+    assert outcome(done["report"]) == outcome(reference["report"])
+    jobs = [again.job(p["job_id"]) for p in done["probes"]]
+    assert all(j["status"] == "succeeded" for j in jobs), jobs
+    assert len({p["job_id"] for p in done["probes"]}) == 3  # one job per value, no duplicate
+
+
 def test_cancel_stops_the_margin_and_its_probe_jobs(server: Server) -> None:
-    # Near the threshold: long gaits, so its probes are still running when canceled.
+    # Last in the module: the canceled probes' workers are stopped and respawned, which would
+    # slow a later test down. Just above the threshold gaits are long, so the probes still run.
     margin = submit(server, {**MARGIN, "range": [0.6, 0.64], "precision": 0.01, "levels": 2})
     running = wait_margin(
         server, margin["id"], lambda m: any(p["job_status"] == "running" for p in m["probes"])
@@ -206,43 +266,3 @@ def test_cancel_stops_the_margin_and_its_probe_jobs(server: Server) -> None:
     again = server.client.post(f"/v1/margins/{margin['id']}/cancel")
     assert again.status_code == 200 and again.json()["status"] == "canceled"
     assert server.client.get(after["links"]["plot"]).status_code == 409
-
-
-def test_sigkill_mid_margin_then_restart_gives_the_same_report(server: Server) -> None:
-    """Last in the module: it kills the module's server, then serves its data dir again.
-
-    A cheap margin below the threshold (three proofs, two side by side and one queued), run
-    once uninterrupted for reference, then again with the server killed after its first answer.
-    """
-    cheap = {**MARGIN, "range": [0.4, 0.55], "precision": 0.1, "levels": 3}
-    reference = wait_margin(server, submit(server, cheap)["id"])
-    assert reference["status"] == "succeeded", reference
-    assert [p["status"] for p in reference["report"]["probes"]] == ["no_path"] * 3
-    begun = time.monotonic()
-    margin = submit(server, cheap)
-    wait_margin(
-        server,
-        margin["id"],
-        lambda m: (
-            any(p["answer"] for p in m["probes"])
-            and any(p["job_status"] in ("queued", "running") for p in m["probes"])
-        ),
-    )
-    server.kill()
-    killed = time.monotonic()
-    again = Server(server.data_dir, server.log_path, **server.settings).start()
-    try:
-        restarted = time.monotonic()
-        done = wait_margin(again, margin["id"])
-        print(
-            f"\nrestart: killed {killed - begun:.1f} s after the POST, up again in"
-            f" {restarted - killed:.1f} s, finished {time.monotonic() - restarted:.1f} s later"
-        )
-        assert done["status"] == "succeeded", done
-        assert outcome(done["report"]) == outcome(reference["report"])
-        jobs = [again.job(p["job_id"]) for p in done["probes"]]
-        assert all(j["status"] == "succeeded" for j in jobs), jobs
-        assert len({p["job_id"] for p in done["probes"]}) == 3  # one job per value, no duplicate
-    finally:
-        again.stop()
-        again.client.close()
