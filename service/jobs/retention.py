@@ -56,25 +56,29 @@ def select(
     now = time.time() if now is None else now
     # Folders before rows: a job's folder appears only after its row, so a folder listed here
     # whose id the store does not know is a real orphan, not a job created meanwhile.
-    folders = sorted(p for p in jobs_dir.iterdir() if p.is_dir()) if jobs_dir.is_dir() else []
-    sizes = {p.name: folder_bytes(p) for p in folders}
+    listed = {p.name for p in jobs_dir.iterdir() if p.is_dir()} if jobs_dir.is_dir() else set()
     known = store.job_ids()
+    sizes: dict[str, int] = {}
+
+    def size(name: str) -> int:  # walked once, and only where needed
+        if name not in sizes:
+            sizes[name] = folder_bytes(jobs_dir / name) if name in listed else 0
+        return sizes[name]
+
     victims = [
-        Victim(name, "orphan folder (no job row)", size, orphan=True)
-        for name, size in sizes.items()
-        if name not in known
+        Victim(name, "orphan folder (no job row)", size(name), orphan=True)
+        for name in sorted(listed - known)
     ]
-    total = sum(size for name, size in sizes.items() if name in known)
+    total = sum(size(name) for name in listed & known) if policy.max_bytes > 0 else 0
     for job_id, finished_at in store.finished_jobs():
-        size = sizes.get(job_id, 0)
         if policy.max_age > 0 and now - finished_at > policy.max_age:
             reason = f"finished {_age(now - finished_at)} ago"
         elif policy.max_bytes > 0 and total > policy.max_bytes:
             reason = f"job folders hold {total} bytes, more than {policy.max_bytes}"
         else:
             continue
-        victims.append(Victim(job_id, reason, size))
-        total -= size
+        victims.append(Victim(job_id, reason, size(job_id)))
+        total -= size(job_id)
     return victims
 
 
