@@ -2,9 +2,10 @@
 
 Twenty jobs, cancel, the time limit, a worker killed mid-job, the server killed mid-job, a
 cluster that starts late and a scheduler that dies. The module starts a ``dask scheduler`` and
-two ``dask worker`` processes (``--nthreads 1``) on 127.0.0.1 with free ports, and each test a
-``pcg serve`` against them. All three command lines are read from ``docker/compose.yaml`` with
-this machine's hosts and ports put in, so the tests run exactly what the containers run.
+two ``dask worker`` processes (``--nthreads 1``) on 127.0.0.1 with free ports, and a ``pcg
+serve`` against them: one for the module where the default settings do, else one per test.
+All three command lines are read from ``docker/compose.yaml`` with this machine's hosts and
+ports put in, so the tests run exactly what the containers run.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from typing import Any
 
 import pytest
 import yaml
-from conftest import ROOT, example, free_port, quick_request, slow_request, wait_until
+from conftest import ROOT, Server, example, free_port, quick_request, slow_request, wait_until
 from distributed import Client, Event
 from plan_checker import assert_valid_plan
 
@@ -205,14 +206,34 @@ def start_server(
 ) -> Any:
     # ``workers`` only tells the harness how many workers to wait for; the cluster has them.
     server = server_factory(start=False, data_dir=tmp_path / "data", workers=2, **settings)
+    server.command = api_command(server, cluster)
+    return server.start(timeout=90, ready=None if wait else lambda health: True)
+
+
+def api_command(server: Server, cluster: DaskCluster) -> list[str]:
     values = {
         "0.0.0.0": "127.0.0.1",
         "8000": str(server.port),
         "/data": str(server.data_dir),
         "tcp://scheduler:8786": cluster.address,
     }
-    server.command = compose_command("api", values)
-    return server.start(timeout=90, ready=None if wait else lambda health: True)
+    return compose_command("api", values)
+
+
+@pytest.fixture(scope="module")
+def shared_server(
+    cluster: DaskCluster, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[Server]:
+    """One server with the default settings for the tests that need nothing else (a server
+    start is seconds of the module's time)."""
+    tmp = tmp_path_factory.mktemp("api")
+    server = Server(tmp / "data", tmp / "server.log", workers=2)
+    server.command = api_command(server, cluster)
+    try:
+        yield server.start(timeout=90)
+    finally:
+        server.stop()
+        server.client.close()
 
 
 def wait_idle(cluster: DaskCluster, since: float, server: Any, limit: float = LOADED) -> float:
@@ -243,8 +264,8 @@ def cheap_requests(n: int) -> list[dict[str, Any]]:
     return [variants[i % len(variants)] for i in range(n)]
 
 
-def test_twenty_jobs_complete_on_the_cluster(cluster, server_factory, tmp_path):
-    server = start_server(server_factory, cluster, tmp_path)
+def test_twenty_jobs_complete_on_the_cluster(cluster, shared_server):
+    server = shared_server
     workers = server.workers()
     assert len(workers) == 2 and all(w["address"].startswith("tcp://") for w in workers)
     requests = cheap_requests(20)
@@ -268,7 +289,7 @@ def test_twenty_jobs_complete_on_the_cluster(cluster, server_factory, tmp_path):
     archive = server.client.get(f"/v1/jobs/{jobs[-1]['id']}/archive.mcap")
     assert archive.status_code == 200 and archive.content.startswith(MCAP_MAGIC)
     # The server wrote every file; the workers only returned them.
-    assert (tmp_path / "data" / "jobs" / jobs[0]["id"] / "plan.json").is_file()
+    assert (server.data_dir / "jobs" / jobs[0]["id"] / "plan.json").is_file()
     health = server.client.get("/healthz").json()
     assert health["status"] == "ok" and health["workers"]["alive"] == 2
 
@@ -321,8 +342,8 @@ def _cancel_before_start(server, cluster: DaskCluster) -> None:
     assert not job_ends(cluster, job["id"])  # it never ran
 
 
-def test_cancel_on_the_cluster(cluster, server_factory, tmp_path):
-    server = start_server(server_factory, cluster, tmp_path)
+def test_cancel_on_the_cluster(cluster, shared_server):
+    server = shared_server
     started = time.monotonic()
     _cancel_before_start(server, cluster)
     print(f"\ncancel before the start: {time.monotonic() - started:.2f} s")
@@ -356,8 +377,8 @@ def test_time_limit_stops_the_job_on_the_cluster(cluster, server_factory, tmp_pa
     wait_until(lambda: no_service_objects(cluster), LOADED, "no Event left on the scheduler")
 
 
-def test_killed_worker_does_not_lose_the_job(cluster, server_factory, tmp_path):
-    server = start_server(server_factory, cluster, tmp_path)
+def test_killed_worker_does_not_lose_the_job(cluster, shared_server):
+    server = shared_server
     request = slow_request()
     job = server.submit(request)
     # Killed once the job plans (it reported a stage past "starting"): mid-job.
