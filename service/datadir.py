@@ -83,6 +83,8 @@ def open_data_dir(data_dir: Path) -> JobStore:
             f"data dir {data_dir}: another pcg server is using it (its lock file "
             f"{DB_FILE}.lock is held)"
         ) from None
+    except (FileExistsError, NotADirectoryError):
+        raise DataDirUnusable(f"data dir {data_dir}: not a directory") from None
     except OSError as exc:
         reason = exc.strerror or str(exc)
         raise DataDirUnusable(f"data dir {data_dir}: {reason.lower()}") from None

@@ -22,6 +22,8 @@ import httpx
 import pytest
 from conftest import FINISHED, ROOT, Server, quick_request, slow_request, wait_until
 
+from service.datadir import DataDirUnusable, open_data_dir
+
 pytestmark = pytest.mark.timeout(300)
 
 LOADED = 120.0  # generous bound for what takes seconds alone (start-up, one quick job)
@@ -344,3 +346,9 @@ def test_a_job_whose_worker_dies_while_writing_keeps_no_file(floor_server: Serve
     folder = floor_server.data_dir / "jobs" / job["id"]
     assert not folder.exists() or list(folder.iterdir()) == []
     assert partial_files(floor_server.data_dir) == []
+
+
+def test_a_file_where_the_data_dir_should_be_is_named(tmp_path: Path) -> None:
+    (tmp_path / "data").write_text("not a folder")
+    with pytest.raises(DataDirUnusable, match=r"data dir .*/data: not a directory$"):
+        open_data_dir(tmp_path / "data")
