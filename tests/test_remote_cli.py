@@ -241,11 +241,15 @@ def test_token_comes_from_the_named_variable(server, tmp_path, capsys, monkeypat
     assert main(["check", "--server", server.url, "--token-env", TOKEN_ENV, name]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err == [f"--token-env {TOKEN_ENV}: the environment variable {TOKEN_ENV} is not set"]
-    # Without a token the server answers 401: an ERROR line naming the URL, no retry.
-    assert main(["check", "--server", server.url, name]) == 1
+    # Without a token the server answers 401: an ERROR line naming the URL, no retry, and a
+    # JUnit error of type "failed" (the design was not planned; it is not invalid).
+    report = tmp_path / "report.xml"
+    assert main(["check", "--server", server.url, "--junit", str(report), name]) == 1
     captured = capsys.readouterr()
     assert captured.out.startswith(f"ERROR {name}: {server.url}/v1/jobs: 401 ")
     assert TOKEN not in captured.out + captured.err and captured.err == ""
+    (verdict,) = _verdicts(report)[1][name]
+    assert verdict[:2] == ("error", "failed") and verdict[2].startswith(f"{server.url}/v1/jobs")
 
 
 def test_check_survives_a_server_sigkill_and_restart(server, tmp_path):

@@ -232,7 +232,9 @@ def junit_xml(cases: Sequence[tuple[str, Outcome]], undecided_ok: bool = False) 
             suite, "testcase", classname="pcg.check", name=name, time=f"{outcome.seconds:.3f}"
         )
         if outcome.result is None:
-            ET.SubElement(case, "error", message=outcome.error, type="invalid").text = outcome.error
+            # Unreadable or invalid (exit 2), or not planned: the planner or the service failed.
+            kind = "invalid" if outcome.code == EXIT_INVALID else "failed"
+            ET.SubElement(case, "error", message=outcome.error, type=kind).text = outcome.error
         elif outcome.code == EXIT_NO_PATH:
             text = verdict(outcome.result) + (f"; {outcome.margin}" if outcome.margin else "")
             node = ET.SubElement(case, "failure", message=text, type="no_path")
