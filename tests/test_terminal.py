@@ -81,16 +81,18 @@ def test_quiet_terminal_gets_the_verdict_and_diagnosis_only(tmp_path):
 
 
 def test_check_lines_stay_whole_under_the_progress_line(tmp_path):
-    names = []
-    for name in ("a.json", "b.json"):
-        (tmp_path / name).write_text(json.dumps(STRAIGHT))
-        names.append(str(tmp_path / name))
+    # One design to plan, and one refused at once (its line comes while the display is live).
+    names = [str(tmp_path / "a.json"), str(tmp_path / "b.json")]
+    Path(names[0]).write_text(json.dumps(STRAIGHT))
+    Path(names[1]).write_text(json.dumps({**STRAIGHT, "friction": -1}))
     argv = ("check", *names, "--workers", "1", "--certify", "off")
     code, out, shown = run_on_terminal(tmp_path, *argv)
-    assert code == 0
+    assert code == 1
     lines = out.splitlines()
-    assert [line.split(":")[0] for line in lines] == [f"PASS {n}" for n in names]
-    assert f"{names[0]}: cells" in shown and f"{names[1]}: cells" in shown
+    assert [line.split(":")[0] for line in lines] == [f"PASS {names[0]}", f"ERROR {names[1]}"]
+    assert lines[1].startswith(f"ERROR {names[1]}: invalid request: friction: ")
+    assert f"{names[0]}: cells" in shown and f"{names[1]}: starting" in shown
+    assert "PASS" not in shown and "ERROR" not in shown  # stdout's lines stay on stdout
 
 
 def test_not_a_terminal_no_progress(capsys):
