@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from datetime import UTC, datetime
 from typing import Any
 
 import pytest
@@ -223,7 +224,7 @@ def test_sigkill_mid_margin_then_restart_gives_the_same_report(
         ),
     )
     server.kill()
-    killed = time.monotonic()
+    killed, killed_at = time.monotonic(), datetime.now(UTC)
     again = Server(server.data_dir, server.log_path, **server.settings).start()
     servers.append(again)
     restarted = time.monotonic()
@@ -236,6 +237,9 @@ def test_sigkill_mid_margin_then_restart_gives_the_same_report(
     assert outcome(done["report"]) == outcome(reference["report"])
     jobs = [again.job(p["job_id"]) for p in done["probes"]]
     assert all(j["status"] == "succeeded" for j in jobs), jobs
+    # The restarted server planned what the killed one had not: resumed, not redone or lost.
+    assert any(datetime.fromisoformat(j["finished_at"]) > killed_at for j in jobs), jobs
+    assert any(datetime.fromisoformat(j["finished_at"]) < killed_at for j in jobs), jobs
     assert len({p["job_id"] for p in done["probes"]}) == 3  # one job per value, no duplicate
 
 
