@@ -36,7 +36,8 @@ def planning(job: dict[str, Any]) -> bool:
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     tmp = tmp_path_factory.mktemp("attempts")
-    server = Server(tmp / "data", tmp / "server.log", workers=2, worker_retries=1).start()
+    # A short shutdown: a replacement worker still starting need not be waited for.
+    server = Server(tmp / "data", tmp / "server.log", workers=2, shutdown_timeout=1).start()
     try:
         yield server
     finally:
@@ -96,7 +97,8 @@ def test_a_server_stopped_mid_job_leaves_a_requeued_run(server: Server) -> None:
     job = server.submit(slow_request())
     server.wait(job["id"], planning, timeout=LOADED)
     server.stop()
-    again = Server(server.data_dir, server.log_path.with_name("again.log"), workers=1).start()
+    log_path = server.log_path.with_name("again.log")
+    again = Server(server.data_dir, log_path, workers=1, shutdown_timeout=1).start()
     try:
         rerun = again.wait(job["id"], lambda j: j["attempts"] == 2 and planning(j), timeout=LOADED)
         again.client.post(f"/v1/jobs/{job['id']}/cancel")

@@ -37,7 +37,12 @@ def scrape(server: Server) -> dict[tuple[str, tuple[tuple[str, str], ...]], floa
 
 def test_metrics_count_the_jobs_and_every_log_line_is_json(tmp_path: Path) -> None:
     server = Server(
-        tmp_path / "data", tmp_path / "server.log", workers=1, log_format="json", api_token=TOKEN
+        tmp_path / "data",
+        tmp_path / "server.log",
+        workers=1,
+        log_format="json",
+        api_token=TOKEN,
+        shutdown_timeout=1,  # a worker still starting need not be waited for
     ).start()
     try:
         assert httpx.get(f"{server.url}/metrics").status_code == 401  # the token is needed
