@@ -28,7 +28,7 @@ from service.cli.common import (
 )
 from service.cli.convert import add_drawing_arguments, drawing_options
 from service.cli.progress import QUIET_HELP, ProgressLine, progress_wanted
-from service.cli.remote import add_server_arguments, check_remotely, open_client
+from service.cli.remote import add_server_arguments, check_remotely, open_client, retry_notes
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -69,11 +69,12 @@ def cmd_check(args: argparse.Namespace) -> int:
     cad, show = drawing_options(args), progress_wanted(args.quiet)
     if args.server:
         try:
-            client = open_client(args, "pcg check")
+            client = open_client(args)
         except UsageError as exc:
             return fail(EXIT_INVALID, str(exc))
-        with client:
-            cases = _report(names, check_remotely(client, names, args, cad))
+        with client, ProgressLine(show) as line:
+            client.on_retry = retry_notes("pcg check", line)
+            cases = _report(names, check_remotely(client, names, args, cad, line), line)
     elif processes > 1:
         # Designs side by side, each planned in one process; lines keep the files' order.
         from service.local_fanout import process_context

@@ -21,7 +21,7 @@ from service.cli.common import (
 )
 from service.cli.convert import add_drawing_arguments, drawing_options
 from service.cli.progress import QUIET_HELP, ProgressLine, progress_wanted
-from service.cli.remote import add_server_arguments, open_client, plan_remotely
+from service.cli.remote import add_server_arguments, open_client, plan_remotely, retry_notes
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -50,15 +50,16 @@ def cmd_plan(args: argparse.Namespace) -> int:
         document = load_request(args.request, args.example, drawing_options(args))
     except UsageError as exc:
         return fail(EXIT_INVALID, str(exc))
+    label = args.request or args.example
     if args.server:
         try:
-            client = open_client(args, "pcg plan")
+            client = open_client(args)
         except UsageError as exc:
             return fail(EXIT_INVALID, str(exc))
-        with client:  # downloads --mcap and --svg too
-            outcome = plan_remotely(client, document, args)
+        with client, ProgressLine(progress_wanted(args.quiet), label) as line:
+            client.on_retry = retry_notes("pcg plan", line)
+            outcome = plan_remotely(client, document, args, line.update)  # --mcap, --svg too
     else:
-        label = args.request or args.example
         with ProgressLine(progress_wanted(args.quiet), label) as line:
             outcome = plan_document(document, args.workers, args.certify, line.update)
     if outcome.result is None:

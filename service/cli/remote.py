@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from datetime import datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -27,6 +27,7 @@ from service.cli.common import (
 
 if TYPE_CHECKING:
     from service.cad import CadOptions
+    from service.cli.progress import ProgressLine
     from service.client import PlanningClient
 
 
@@ -62,9 +63,9 @@ def add_server_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def open_client(args: argparse.Namespace, command: str) -> PlanningClient:
-    """The client for ``args.server``; retries are reported on stderr. Raises UsageError for a
-    missing token variable or a bad ``--retry-for``."""
+def open_client(args: argparse.Namespace) -> PlanningClient:
+    """The client for ``args.server``. Raises UsageError for a missing token variable or a bad
+    ``--retry-for`` or ``--deadline``."""
     from service.client import PlanningClient, token_from_env  # httpx: only for --server
 
     try:
@@ -74,12 +75,16 @@ def open_client(args: argparse.Namespace, command: str) -> PlanningClient:
     for flag, value in (("--retry-for", args.retry_for), ("--deadline", args.deadline)):
         if not 0 < value < float("inf"):
             raise UsageError(f"{flag}: must be a positive number of seconds, not {value:g}")
+    return PlanningClient(args.server, token, retry_for=args.retry_for)
+
+
+def retry_notes(command: str, line: ProgressLine) -> Callable[[str, str, float], None]:
+    """A client's ``on_retry``: one line on stderr per retry, out of the progress line's way."""
 
     def on_retry(url: str, reason: str, delay: float) -> None:
-        sys.stderr.write(f"{command}: {url}: {reason}; retrying in {delay:.2g} s\n")
-        sys.stderr.flush()
+        line.write(f"{command}: {url}: {reason}; retrying in {delay:.2g} s\n", sys.stderr)
 
-    return PlanningClient(args.server, token, retry_for=args.retry_for, on_retry=on_retry)
+    return on_retry
 
 
 def check_remotely(
@@ -87,10 +92,12 @@ def check_remotely(
     names: list[str],
     args: argparse.Namespace,
     cad: CadOptions | None = None,
+    line: ProgressLine | None = None,
 ) -> Iterator[Outcome]:
     """Submit every design first (the server plans them side by side), then yield their
     outcomes in the files' order as each job finishes. ``cad`` reads ``*.dxf`` designs (the
-    request sent is the JSON document, as ``pcg convert`` writes it)."""
+    request sent is the JSON document, as ``pcg convert`` writes it); ``line`` shows the
+    progress of the job waited for."""
     give_up = time.monotonic() + args.deadline
     submitted: list[Outcome | str] = []
     for name in names:
@@ -100,22 +107,31 @@ def check_remotely(
             submitted.append(Outcome(EXIT_INVALID, error=str(exc)))
             continue
         submitted.append(_submit(client, document, args.salt))
-    for item in submitted:
-        yield item if isinstance(item, Outcome) else _finish(client, item, give_up)
+    for name, item in zip(names, submitted, strict=True):
+        if isinstance(item, Outcome):
+            yield item
+            continue
+        if line is not None:
+            line.relabel(name)
+        yield _finish(client, item, give_up, None if line is None else line.update)
 
 
 def plan_remotely(
-    client: PlanningClient, document: dict[str, Any], args: argparse.Namespace
+    client: PlanningClient,
+    document: dict[str, Any],
+    args: argparse.Namespace,
+    on_progress: Callable[[str, float], None] | None = None,
 ) -> Outcome:
-    """Plan one request on the server; with ``--mcap`` and ``--svg``, download the job's
-    archive and picture to those files."""
+    """Plan one request on the server (``on_progress(stage, fraction)`` hears the job's
+    progress); with ``--mcap`` and ``--svg``, download the job's archive and picture to those
+    files."""
     from service.client import ServiceError
 
     give_up = time.monotonic() + args.deadline
     submitted = _submit(client, with_certify(document, args.certify), args.salt)
     if isinstance(submitted, Outcome):
         return submitted
-    outcome = _finish(client, submitted, give_up)
+    outcome = _finish(client, submitted, give_up, on_progress)
     if outcome.result is None:
         return outcome
     try:
@@ -147,13 +163,18 @@ def _submit(client: PlanningClient, document: dict[str, Any], salt: str) -> Outc
         return Outcome(EXIT_FAILED, error=str(exc))
 
 
-def _finish(client: PlanningClient, job_id: str, give_up: float) -> Outcome:
+def _finish(
+    client: PlanningClient,
+    job_id: str,
+    give_up: float,
+    on_progress: Callable[[str, float], None] | None = None,
+) -> Outcome:
     """Wait for the job until the monotonic time ``give_up`` and download its plan: the
     outcome as the local planner gives it."""
     from service.client import ServiceError
 
     try:
-        job = client.wait(job_id, max(0.0, give_up - time.monotonic()))
+        job = client.wait(job_id, max(0.0, give_up - time.monotonic()), on_progress)
         if job["status"] != "succeeded":
             error = str(job.get("error") or job["status"])
             if error.startswith("invalid request:"):
