@@ -2,20 +2,28 @@
 
 One server for the module (two workers). A worker SIGKILLed mid-job leaves a ``crashed`` run
 and a ``succeeded`` rerun on another worker; a cancel closes its run as ``canceled``; a server
-stopped mid-job leaves ``requeued``, and the next server runs it again.
+stopped mid-job leaves ``requeued``, and the next server runs it again. Then the store's own
+rules: a second start of one attempt (a Dask rerun) closes the first run as ``lost``, deleting a
+job deletes its attempts, a restart closes running attempts as ``requeued``.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
+import sqlite3
 from collections.abc import Iterator
 from datetime import datetime
+from pathlib import Path
 from typing import Any
 
 import pytest
 from conftest import Server, quick_request, slow_request, straight_request
+
+from schemas.jobs import AttemptOutcome
+from service.jobs.store import JobStore
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -113,3 +121,57 @@ def test_a_server_stopped_mid_job_leaves_a_requeued_run(server: Server) -> None:
     assert canceled["attempt"] == 2 and canceled["outcome"] == "canceled", canceled
     for run in log:
         assert_times(run)
+
+
+# --- the store's attempts table, directly (no server) -------------------------------------
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> Iterator[JobStore]:
+    store = JobStore(tmp_path / "jobs.sqlite3")
+    yield store
+    store.close()
+
+
+def _claimed(store: JobStore) -> str:
+    job, _ = store.create(json.dumps(quick_request()), "hash", None, max_queue=10)
+    claimed = store.claim_next()
+    assert claimed is not None and claimed.id == job.id
+    return job.id
+
+
+def test_a_second_start_of_an_attempt_is_a_rerun_after_a_lost_worker(store: JobStore) -> None:
+    job_id = _claimed(store)
+    assert store.attempt_started(job_id, 1, "tcp://10.0.0.1:4000") is False
+    assert store.attempt_started(job_id, 1, "tcp://10.0.0.2:4000") is True
+    assert store.succeed(job_id, 1, "found", 3, mode="literal", planning_seconds=0.7)
+    lost, rerun = store.attempts([job_id])[job_id]
+    assert (lost.attempt, lost.worker, lost.outcome) == (1, "tcp://10.0.0.1:4000", "lost")
+    assert lost.error is not None and "tcp://10.0.0.2:4000" in lost.error
+    assert (rerun.attempt, rerun.worker, rerun.outcome) == (1, "tcp://10.0.0.2:4000", "succeeded")
+    assert store.attempt_started(job_id, 1, "tcp://10.0.0.3:4000") is False  # it has ended
+    outcomes = store.attempt_outcomes()
+    assert outcomes["lost"] == 1 and outcomes["succeeded"] == 1 and outcomes["running"] == 0
+    (times,) = store.planning_times((0.5, 1.0)).items()
+    assert times[0] == "literal" and times[1].buckets == [(0.5, 0), (1.0, 1)]
+    assert (times[1].count, times[1].total) == (1, 0.7)
+
+
+def test_deleting_a_job_deletes_its_attempts(store: JobStore, tmp_path: Path) -> None:
+    job_id = _claimed(store)
+    store.fail(job_id, 1, "time limit exceeded", outcome=AttemptOutcome.timed_out)
+    (run,) = store.attempts([job_id])[job_id]
+    assert run.outcome == "timed_out" and run.error == "time limit exceeded"
+    assert store.delete_finished(job_id)
+    with sqlite3.connect(tmp_path / "jobs.sqlite3") as db:
+        assert db.execute("SELECT COUNT(*) FROM attempts").fetchone() == (0,)
+
+
+def test_a_restart_closes_the_running_attempts_as_requeued(store: JobStore) -> None:
+    job_id = _claimed(store)
+    assert store.recover() == 1
+    (run,) = store.attempts([job_id])[job_id]
+    assert run.outcome == "requeued" and run.error == "the server stopped while it ran"
+    again = store.claim_next()
+    assert again is not None and again.attempts == 2
+    assert [r.outcome for r in store.attempts([job_id])[job_id]] == ["requeued", None]
