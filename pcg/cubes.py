@@ -5,7 +5,9 @@ sum_q (h_q1 h_q2 h_q3)^(1/3) with the cubes inside the cell, inside the set's fr
 half-spaces (a.c + |a|.h/2 <= b at the worst corner), each of the 8 corners reachable with its own
 disc centre (second-order cones), and consecutive cubes separated along one axis orthogonal to
 the set's orientation. The program is compiled once per p with cvxpy Parameters and re-solved
-for every set; coordinates are local to the cell and scaled by R for conditioning.
+for every set; coordinates are local to the cell and scaled by R for conditioning. With p = 1
+(the automatic mode's thickness measure) the same program goes to Clarabel directly
+(pcg.conic), so the automatic mode never imports cvxpy.
 """
 
 from __future__ import annotations
@@ -15,15 +17,19 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
 
+from . import conic
 from .cells import FeasibleSet
 from .constraints import CORNER_SIGNS, box_liftable
 from .errors import SolverFailure
 from .model import Boxes
 from .tunnel import Tunnel
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 # Extra clearance inside the program (scaled units) so solver tolerance never breaks strictness.
 PROGRAM_MARGIN = 1e-5
@@ -46,6 +52,8 @@ class CubeProgram:
 @lru_cache(maxsize=8)
 def cube_program(p: int) -> CubeProgram:
     """The parametrised program for p cubes separated along local axis 0."""
+    import cvxpy as cp
+
     c = cp.Variable((p, 3))
     h = cp.Variable((p, 3), nonneg=True)
     A = cp.Parameter((8, 3))
@@ -111,27 +119,20 @@ def solve_cubes_checked(
     rows = fset.rows[:, [*order, 3]]
     lower = cell.lower[order]
     walls = [cell.walls[x] for x in order]
-    prog = cube_program(p)
     A = rows[:, :3] * radius
     norms = np.linalg.norm(A, axis=1, keepdims=True)
-    prog.A.value = A / norms
-    prog.absA.value = np.abs(A / norms)
-    prog.b.value = -(rows[:, :3] @ lower + rows[:, 3]) / norms[:, 0]
-    starts = tunnel.start[walls]
-    origin = starts.mean(axis=0)
-    prog.base.value = (starts - origin) / radius
-    prog.tan.value = tunnel.tangent[walls]
-    prog.ub.value = tunnel.length[walls] / radius
-    try:
-        # No warm start: the optimum is not unique, and results must not depend on history.
-        options = {} if max_iter is None else {"max_iter": max_iter}
-        with accepting_inaccurate():
-            prog.problem.solve(solver=cp.CLARABEL, warm_start=False, **options)
-    except cp.SolverError:
+    data = _ProgramData(
+        A / norms,
+        -(rows[:, :3] @ lower + rows[:, 3]) / norms[:, 0],
+        (tunnel.start[walls] - tunnel.start[walls].mean(axis=0)) / radius,
+        tunnel.tangent[walls],
+        tunnel.length[walls] / radius,
+    )
+    solved = _largest_cube(data, max_iter) if p == 1 else _solve_compiled(data, p, max_iter)
+    if solved is None:
         return np.empty((0, 3)), np.empty((0, 3)), True
-    if prog.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or prog.h.value is None:
-        return np.empty((0, 3)), np.empty((0, 3)), True
-    c, h = prog.c.value, np.maximum(prog.h.value, 0.0)
+    c, h = solved
+    h = np.maximum(h, 0.0)
     lo_local = lower + radius * (c - h / 2)
     hi_local = lower + radius * (c + h / 2)
     inverse = np.argsort(order)
@@ -141,6 +142,75 @@ def solve_cubes_checked(
     keep = np.min(hi - lo, axis=1) > MIN_SIDE_FRACTION * radius
     lo, hi = _certify(tunnel, fset, radius, lo[keep], hi[keep])
     return lo, hi, False
+
+
+@dataclass(frozen=True)
+class _ProgramData:
+    """One set's program data in scaled local coordinates: friction rows A (8, 3) with right
+    sides b (8,), the three walls' starts (3, 2) about their mean and tangents (3, 2), and the
+    walls' lengths (3,) (the cell's upper bounds)."""
+
+    A: np.ndarray
+    b: np.ndarray
+    base: np.ndarray
+    tan: np.ndarray
+    ub: np.ndarray
+
+
+def _solve_compiled(
+    data: _ProgramData, p: int, max_iter: int | None
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The compiled cvxpy program with p cubes: (c, h) each (p, 3), None if it failed."""
+    import cvxpy as cp
+
+    prog = cube_program(p)
+    prog.A.value = data.A
+    prog.absA.value = np.abs(data.A)
+    prog.b.value = data.b
+    prog.base.value = data.base
+    prog.tan.value = data.tan
+    prog.ub.value = data.ub
+    try:
+        # No warm start: the optimum is not unique, and results must not depend on history.
+        options = {} if max_iter is None else {"max_iter": max_iter}
+        with accepting_inaccurate():
+            prog.problem.solve(solver=cp.CLARABEL, warm_start=False, **options)
+    except cp.SolverError:
+        return None
+    if prog.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or prog.h.value is None:
+        return None
+    return np.asarray(prog.c.value), np.asarray(prog.h.value)
+
+
+def _largest_cube(data: _ProgramData, max_iter: int | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """cube_program(1) as Clarabel rows: variables c (3), h (3), a disc centre (2) per corner,
+    and u <= sqrt(h0 h1), t <= u^(2/3) h2^(1/3) = geo_mean(h) (two power cones); maximise t.
+    Returns (c, h) each (1, 3), None if the solver failed."""
+    n = 6 + 16 + 2
+    c, h, z, u, t = np.arange(3), 3 + np.arange(3), 6, 22, 23
+    program = conic.ConicRows(n)
+    eye = np.eye(n)
+    program.at_most(-eye[c] + 0.5 * eye[h], np.zeros(3))  # c - h/2 >= 0
+    program.at_most(eye[c] + 0.5 * eye[h], data.ub)  # c + h/2 <= ub
+    rows = np.zeros((8, n))
+    rows[:, c], rows[:, h] = data.A, 0.5 * np.abs(data.A)
+    program.at_most(rows, data.b - PROGRAM_MARGIN)
+    program.at_most(-eye[h], np.zeros(3))  # h >= 0
+    for k, signs in enumerate(CORNER_SIGNS):
+        zk = z + 2 * k + np.arange(2)
+        for limb in range(3):
+            # ||base + (c + sign h / 2) tan - z|| <= 1 - margin
+            a = np.zeros((3, n))
+            a[1:, c[limb]] = -data.tan[limb]
+            a[1:, h[limb]] = -0.5 * signs[limb] * data.tan[limb]
+            a[1:, zk] = np.eye(2)
+            program.second_order(a, np.concatenate([[1.0 - PROGRAM_MARGIN], data.base[limb]]), 3)
+    program.power(-eye[[h[0], h[1], u]], np.zeros(3), 0.5)
+    program.power(-eye[[u, h[2], t]], np.zeros(3), 2.0 / 3.0)
+    x, _ = conic.solve(-eye[t], program, max_iter)
+    if x is None:
+        return None
+    return x[c][None], x[h][None]
 
 
 def _certify(

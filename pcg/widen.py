@@ -5,17 +5,19 @@ move to its next) then gets an interval [lo, hi] on its wall. Each posture box o
 stay inside the convex set its two bracing pairs define: the friction rows hold at the worst
 corner (linear in lo, hi) and every corner is reachable with its own disc centre (second-order
 cones), exactly the constraints of the paper's cube program. Maximising the sum of the logs of
-the widths balances the tolerance over all placements. The result is checked corner by corner;
-if anything fails, the search's own segments are kept.
+the widths balances the tolerance over all placements (exponential cones). The program goes to
+Clarabel directly (pcg.conic) as sparse rows, so its size grows with the gait's length only.
+The result is checked corner by corner; if anything fails, the search's own segments are kept.
 """
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
+from scipy import sparse
 
+from . import conic
 from .constraints import CORNER_SIGNS, EQUILIBRIUM_MARGIN, box_liftable, cell_constraints
-from .cubes import accepting_inaccurate
+from .errors import SolverFailure
 from .search import BoxPath
 from .tunnel import Tunnel
 
@@ -62,63 +64,45 @@ def widen_path(
     scale = radius
     orig = np.array(original) / scale
     wall_lo, wall_hi = (np.array(bounds, float) / scale).T
-    # lo/hi of (state, limb) as affine maps of x = [lo_0..lo_{n-1}, hi_0..hi_{n-1}].
-    lo_map = np.zeros((k, 3, 2 * n))
-    hi_map = np.zeros((k, 3, 2 * n))
-    lo_c = fixed[..., 0] / scale
-    hi_c = fixed[..., 1] / scale
-    for j in range(k):
-        for l in range(3):
-            p = placement[j, l]
-            if p >= 0:
-                lo_map[j, l, p] = 1.0
-                hi_map[j, l, n + p] = 1.0
-                lo_c[j, l] = hi_c[j, l] = 0.0
-    centre_map, centre_c = 0.5 * (lo_map + hi_map), 0.5 * (lo_c + hi_c)
-    half_map, half_c = 0.5 * (hi_map - lo_map), 0.5 * (hi_c - lo_c)
-    x = cp.Variable(2 * n)
-    rows_g, rows_h = [], []
-    for j in range(k):
-        cell = cell_constraints(tunnel, walls[j], mu)
-        for pair in {int(limbs[j]), int(limbs[j + 1])}:
-            for r in cell.pairs[pair]:
-                coef, c0 = r[:3] * scale, r[3]
-                # coef.centre + |coef|.half + c0 <= -margin (all in units of R after scaling).
-                g = coef @ centre_map[j] + np.abs(coef) @ half_map[j]
-                const = coef @ centre_c[j] + np.abs(coef) @ half_c[j] + c0
-                rows_g.append(g / scale)
-                rows_h.append((-_SAFETY * EQUILIBRIUM_MARGIN * radius - const) / scale)
-    cons = [np.array(rows_g) @ x <= np.array(rows_h)]
-    # Reach: the corner point of limb l is start_w + (s - offset_w) t_w, affine in x.
-    corner_maps, corner_cs = [], []
-    for j in range(k):
-        on = list(walls[j])
-        base = (tunnel.start[on] - tunnel.offset[on][:, None] * tunnel.tangent[on]) / scale
-        for signs in CORNER_SIGNS:
-            s_map = centre_map[j] + signs[:, None] * half_map[j]  # (3, 2n)
-            s_c = centre_c[j] + signs * half_c[j]
-            for l in range(3):
-                corner_maps.append(np.outer(tunnel.tangent[on[l]], s_map[l]))
-                corner_cs.append(base[l] + tunnel.tangent[on[l]] * s_c[l])
-    pts_map = np.concatenate(corner_maps)  # (k*8*3*2, 2n)
-    pts_c = np.concatenate(corner_cs)
-    z = cp.Variable((k * 8, 2))
-    pts = cp.reshape(pts_map @ x + pts_c, (k * 8 * 3, 2), order="C")
-    zz = cp.reshape(cp.hstack([z, z, z]), (k * 8 * 3, 2), order="C")
-    cons.append(cp.norm(pts - zz, 2, axis=1) <= 1.0 - 1e-7)
-    lo_v, hi_v = x[:n], x[n:]
+    # Variables: x = [lo (n), hi (n)] in units of R, a disc centre (2) per state and corner,
+    # t (n) with t_i <= log(hi_i - lo_i); maximise sum(t).
+    n_z = 2 * k * 8
+    size = 2 * n + n_z + n
+    fixed_scaled = fixed / scale
+    program = conic.ConicRows(size)
+    friction = _friction_rows(tunnel, walls, limbs, placement, fixed_scaled, mu, radius, n, size)
+    program.at_most(*friction)
+    reach = _reach_rows(tunnel, walls, placement, fixed_scaled, radius, n, size)
+    program.second_order(*reach, 3)
     floor = np.minimum(orig[:, 1] - orig[:, 0], min_width / scale)
-    cons += [lo_v >= wall_lo, hi_v <= wall_hi, hi_v - lo_v >= floor * (1 - 1e-6)]
-    problem = cp.Problem(cp.Maximize(cp.sum(cp.log(hi_v - lo_v))), cons)
+    lo_i, hi_i, t_i = np.arange(n), n + np.arange(n), 2 * n + n_z + np.arange(n)
+    eye = sparse.identity(size, format="csr")
+    program.at_most(-eye[lo_i], -wall_lo)
+    program.at_most(eye[hi_i], wall_hi)
+    program.at_most(eye[lo_i] - eye[hi_i], -floor * (1 - 1e-6))
+    # (t_i, 1, hi_i - lo_i) in the exponential cone, i.e. exp(t_i) <= hi_i - lo_i.
+    cone = np.arange(n)
+    exp_rows = sparse.csr_matrix(
+        (
+            np.concatenate([-np.ones(n), np.ones(n), -np.ones(n)]),
+            (
+                np.concatenate([3 * cone, 3 * cone + 2, 3 * cone + 2]),
+                np.concatenate([t_i, lo_i, hi_i]),
+            ),
+        ),
+        shape=(3 * n, size),
+    )
+    program.exponential(exp_rows, np.tile([0.0, 1.0, 0.0], n))
+    q = np.zeros(size)
+    q[t_i] = -1.0
     try:
-        with accepting_inaccurate():
-            problem.solve(solver=cp.CLARABEL)
-    except cp.SolverError:
+        solution, _ = conic.solve(q, program)
+    except SolverFailure:
         return path
-    if problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or x.value is None:
+    if solution is None:
         return path
     # Solver tolerance may leave an end a hair outside its wall: clip, then certify.
-    sol = x.value * scale
+    sol = solution[: 2 * n] * scale
     sol[:n] = np.clip(sol[:n], wall_lo * scale, wall_hi * scale)
     sol[n:] = np.clip(sol[n:], sol[:n], wall_hi * scale)
     lower = np.where(placement >= 0, sol[np.maximum(placement, 0)], fixed[..., 0])
@@ -127,6 +111,86 @@ def widen_path(
     upper = np.where(path.point, path.upper, upper)
     widened = BoxPath(lower, upper, path.point, path.box, path.limb)
     return widened if _certified(tunnel, widened, walls, mu, radius) else path
+
+
+def _friction_rows(
+    tunnel: Tunnel,
+    walls: list[tuple[int, int, int]],
+    limbs: np.ndarray,
+    placement: np.ndarray,
+    fixed: np.ndarray,
+    mu: float,
+    radius: float,
+    n: int,
+    size: int,
+) -> tuple[sparse.csr_matrix, np.ndarray]:
+    """The friction rows of both bracing pairs of every state at the worst corner:
+    coef.centre + |coef|.half + c0 <= -margin, in units of R (variables lo, hi of x)."""
+    data, rows, cols, rhs = [], [], [], []
+    row = 0
+    for j in range(placement.shape[0]):
+        cell = cell_constraints(tunnel, walls[j], mu)
+        for pair in {int(limbs[j]), int(limbs[j + 1])}:
+            for r in cell.pairs[pair]:
+                coef = r[:3] * radius
+                const = r[3]
+                for l in range(3):
+                    p = placement[j, l]
+                    if p >= 0:
+                        # coef (lo + hi) / 2 + |coef| (hi - lo) / 2, over R.
+                        rows += [row, row]
+                        cols += [p, n + p]
+                        data += [
+                            0.5 * (coef[l] - abs(coef[l])) / radius,
+                            0.5 * (coef[l] + abs(coef[l])) / radius,
+                        ]
+                    else:
+                        centre = 0.5 * (fixed[j, l, 0] + fixed[j, l, 1])
+                        half = 0.5 * (fixed[j, l, 1] - fixed[j, l, 0])
+                        const += coef[l] * centre + abs(coef[l]) * half
+                rhs.append((-_SAFETY * EQUILIBRIUM_MARGIN * radius - const) / radius)
+                row += 1
+    a = sparse.csr_matrix((data, (rows, cols)), shape=(row, size))
+    return a, np.array(rhs, float)
+
+
+def _reach_rows(
+    tunnel: Tunnel,
+    walls: list[tuple[int, int, int]],
+    placement: np.ndarray,
+    fixed: np.ndarray,
+    radius: float,
+    n: int,
+    size: int,
+) -> tuple[sparse.csr_matrix, np.ndarray]:
+    """Second-order cone rows, 3 per state, corner and limb: the corner point of limb l,
+    (start_w + (s - offset_w) t_w) / R with s its interval's lo or hi (a variable, or fixed),
+    lies within 1 - 1e-7 of the state's disc centre for that corner."""
+    data, rows, cols, rhs = [], [], [], []
+    row = 0
+    for j in range(placement.shape[0]):
+        on = list(walls[j])
+        for corner, signs in enumerate(CORNER_SIGNS):
+            z = 2 * n + 2 * (8 * j + corner)
+            for l in range(3):
+                tangent = tunnel.tangent[on[l]]
+                base = (tunnel.start[on[l]] - tunnel.offset[on[l]] * tangent) / radius
+                end = 0 if signs[l] < 0 else 1
+                p = placement[j, l]
+                # s = b - a x = (1 - 1e-7, point - z).
+                for axis in range(2):
+                    rows += [row + 1 + axis]
+                    cols += [z + axis]
+                    data += [1.0]
+                    if p >= 0:
+                        rows += [row + 1 + axis]
+                        cols += [p if end == 0 else n + p]
+                        data += [-tangent[axis]]
+                point = base if p >= 0 else base + tangent * fixed[j, l, end]
+                rhs.append([1.0 - 1e-7, *point])
+                row += 3
+    a = sparse.csr_matrix((data, (rows, cols)), shape=(row, size))
+    return a, np.array(rhs, float).reshape(-1)
 
 
 def _certified(tunnel, path: BoxPath, walls, mu, radius) -> bool:
