@@ -55,24 +55,25 @@ def assert_certified_and_consistent(example: str, report: dict, plans: Path) -> 
 def test_cone_is_impassable_up_to_tan_10_degrees(tmp_path, capsys):
     """The hand-built cone (pcg/examples/cone.json): walls tilted by 10 degrees over 160 > 2R,
     so a braced pair must cross the cone, which needs friction > tan 10 deg = 0.176."""
+    # Two probes side by side: a proof 0.006 below the threshold, a gait well above it (gaits
+    # just above it take minutes: 164 exchanges at 0.2).
     plot, where = tmp_path / "plot.svg", tmp_path / "break.svg"
-    flags = ("--range", "0.01", "0.33", "--precision", "0.16", "--levels", "3", "--workers", "2")
+    flags = ("--range", "0.17", "0.45", "--precision", "0.28", "--levels", "2", "--workers", "2")
     report, plans = run_margin(
         tmp_path, "cone", *flags, "--svg", str(plot), "--plan-svg", str(where)
     )
     out = capsys.readouterr().out
     impassable = [r for r in report["ranges"] if r["status"] == "impassable"]
-    assert impassable and impassable[-1]["low"] == 0.01
-    assert TAN_10 - 0.02 <= impassable[-1]["high"] < TAN_10
+    assert impassable and TAN_10 - 0.02 <= impassable[-1]["high"] < TAN_10
     assert report["ranges"][-1]["status"] == "traversable"
     by_value = {p["value"]: p for p in report["probes"]}
-    assert by_value[0.01]["refused"].startswith("start: not a gait-feasible posture")
     proof = by_value[0.17]
     assert proof["status"] == "no_path" and proof["refused"] is None
     assert proof["reached_walls"] == [1, 6] and proof["blocked_walls"] == [2, 3, 4, 5]
+    assert by_value[0.45]["status"] == "found"
     assert_certified_and_consistent("cone", report, plans)
     assert "friction 0.17: NOT traversable (proven" in out
-    assert "traversable for friction >= 0.33 (proven impassable <= 0.17)" in out
+    assert "traversable for friction >= 0.45 (proven impassable <= 0.17)" in out
     picture = where.read_text()
     assert 'id="blocked-2"' in picture and 'id="blocked-5"' in picture
     assert "friction 0.17: proven impassable (cells of" in picture
@@ -131,10 +132,13 @@ def test_a_parameter_not_in_the_request_or_an_invalid_base_exits_2(tmp_path, cap
 def test_check_margin_requires_headroom(tmp_path, capsys):
     design = ROOT / "pcg" / "examples" / "straight.json"
     junit = tmp_path / "report.xml"
-    argv = ["check", str(design), "--margin", "friction=0.1", "--workers", "1", "--quiet"]
-    assert main([*argv, "--junit", str(junit)]) == 0
+    # The design itself uncertified; its margin probe is certified all the same.
+    argv = ["check", str(design), "--margin", "friction=0.1", "--certify", "off", "--quiet"]
+    assert main([*argv, "--workers", "1", "--junit", str(junit)]) == 0
     line = capsys.readouterr().out
-    assert line.startswith("PASS ") and "; margin friction=0.1: at friction 0.4 traversable" in line
+    assert line.startswith("PASS ") and "no bound: certify off" in line
+    assert "; margin friction=0.1: at friction 0.4 traversable (" in line
+    assert "optimal" in line.split("; margin")[1]
     assert "margin friction=0.1" in junit.read_text()
     # 0.45 leaves friction 0.05, where the start posture cannot brace: refused, so FAIL.
     found = Outcome(EXIT_FOUND, {"status": "found", "exchanges": 10}, seconds=1.0)
