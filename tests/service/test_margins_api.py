@@ -9,9 +9,12 @@ above the threshold are slow (long gaits), so the margins here probe away from i
 
 from __future__ import annotations
 
+import json
+import sqlite3
 import time
 from collections.abc import Iterator
 from datetime import UTC, datetime
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -270,3 +273,35 @@ def test_cancel_stops_the_margin_and_its_probe_jobs(server: Server) -> None:
     again = server.client.post(f"/v1/margins/{margin['id']}/cancel")
     assert again.status_code == 200 and again.json()["status"] == "canceled"
     assert server.client.get(after["links"]["plot"]).status_code == 409
+
+
+def test_a_crash_between_a_probe_job_and_its_row_finds_the_same_job(tmp_path: Path) -> None:
+    """The store and coordinator alone (no server): a probe job created but not yet recorded
+    on its probe row (the server died in between) is found again by its idempotency key, not
+    planned twice; a full queue leaves a probe waiting until there is room."""
+    from schemas.limits import DEFAULT_LIMITS
+    from service.jobs.margins import MarginCoordinator
+    from service.jobs.store import JobStore
+
+    db = tmp_path / "jobs.sqlite3"
+    store = JobStore(db)
+    record = store.create_margin(json.dumps(MARGIN), 0.4, 0.7, 0.25, 2, 2)
+    coordinator = MarginCoordinator(store, tmp_path / "jobs", DEFAULT_LIMITS, 1, lambda: None)
+    coordinator.advance_all()
+    probes = store.margin_probes(record.id)
+    assert [(p.value, p.round) for p in probes] == [(0.4, 0), (0.7, 0)]
+    assert probes[0].job_id is not None and probes[1].job_id is None  # max_queue 1: it waits
+    assert store.claim_next() is not None  # the first probe's job starts: room in the queue
+    coordinator.advance_all()
+    probes = store.margin_probes(record.id)
+    assert all(p.job_id for p in probes)
+    store.close()
+
+    with sqlite3.connect(db) as raw:  # as if the row's update had not been committed
+        raw.execute("UPDATE margin_probes SET job_id = NULL WHERE value = 0.7")
+    store = JobStore(db)
+    MarginCoordinator(store, tmp_path / "jobs", DEFAULT_LIMITS, 10, lambda: None).advance_all()
+    again = store.margin_probes(record.id)
+    assert [p.job_id for p in again] == [p.job_id for p in probes]
+    assert sum(store.counts().values()) == 2  # no second job for 0.7
+    store.close()
