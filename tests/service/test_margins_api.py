@@ -305,3 +305,27 @@ def test_a_crash_between_a_probe_job_and_its_row_finds_the_same_job(tmp_path: Pa
     assert [p.job_id for p in again] == [p.job_id for p in probes]
     assert sum(store.counts().values()) == 2  # no second job for 0.7
     store.close()
+
+
+def test_a_failed_probe_job_makes_its_value_undecided_with_the_reason(tmp_path: Path) -> None:
+    """The store and coordinator alone: probe jobs that fail (here their time limit, as the
+    scheduler records it) are not planning answers; the report says undecided and why."""
+    from schemas.limits import DEFAULT_LIMITS
+    from service.jobs.margins import MarginCoordinator
+    from service.jobs.store import JobStore
+
+    store = JobStore(tmp_path / "jobs.sqlite3")
+    record = store.create_margin(json.dumps(MARGIN), 0.4, 0.7, 0.25, 2, 2)
+    coordinator = MarginCoordinator(store, tmp_path / "jobs", DEFAULT_LIMITS, 10, lambda: None)
+    coordinator.advance_all()
+    while (job := store.claim_next()) is not None:
+        store.fail(job.id, job.attempts, "time limit exceeded")
+    coordinator.advance_all()
+    margin = store.get_margin(record.id)
+    assert margin is not None and margin.status == "succeeded" and margin.report
+    report = json.loads(margin.report)
+    assert [p["status"] for p in report["probes"]] == ["undecided", "undecided"]
+    reasons = {p["undecided_reason"] for p in report["probes"]}
+    assert reasons == {"the probe's plan job failed: time limit exceeded"}
+    assert report["ranges"] == [{"low": 0.4, "high": 0.7, "status": "undecided"}]
+    store.close()
