@@ -19,6 +19,7 @@ import json
 import logging
 import sqlite3
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -87,7 +88,7 @@ class MarginCoordinator:
         jobs_dir: Path,
         limits: RequestLimits,
         max_queue: int,
-        notify_jobs: Any,
+        notify_jobs: Callable[[], None],
         interval: float = 0.2,
     ) -> None:
         self._store = store
