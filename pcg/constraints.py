@@ -169,14 +169,11 @@ def radius_squared(a2: np.ndarray, b2: np.ndarray, c2: np.ndarray) -> np.ndarray
     return np.where(2.0 * longest >= total, 0.25 * longest, circum)
 
 
-def box_reach_radius(
+def _corner_distances(
     tunnel: Tunnel, walls: tuple[int, int, int], lower: np.ndarray, upper: np.ndarray
-) -> np.ndarray:
-    """Largest enclosing radius over the 8 corners of each box (N, 3) -> (N,).
-
-    Reachability of a box is convex in s, so its corners decide it. Each limb has two corner
-    points per box; the radius needs only the squared distances between them.
-    """
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Squared distances (N, 2, 2) between the two corner points (lower, upper end) of limbs
+    0-1, 0-2 and 1-2 of each box."""
     w = list(walls)
     ends = np.stack([lower, upper], axis=-1)  # (N, 3, 2)
     local = ends - tunnel.offset[w][None, :, None]
@@ -191,14 +188,53 @@ def box_reach_radius(
         dy = py[:, l, :, None] - py[:, m, None, :]
         return dx * dx + dy * dy
 
-    d01, d02, d12 = sq(0, 1), sq(0, 2), sq(1, 2)
-    worst = np.zeros(lower.shape[0])
+    return sq(0, 1), sq(0, 2), sq(1, 2)
+
+
+def _worst_radius_squared(d01: np.ndarray, d02: np.ndarray, d12: np.ndarray) -> np.ndarray:
+    worst = np.zeros(d01.shape[0])
     for i in (0, 1):
         for j in (0, 1):
             for k in (0, 1):
                 r2 = radius_squared(d12[:, j, k], d02[:, i, k], d01[:, i, j])
                 worst = np.maximum(worst, r2)
-    return np.sqrt(worst)
+    return worst
+
+
+def box_reach_radius(
+    tunnel: Tunnel, walls: tuple[int, int, int], lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray:
+    """Largest enclosing radius over the 8 corners of each box (N, 3) -> (N,).
+
+    Reachability of a box is convex in s, so its corners decide it. Each limb has two corner
+    points per box; the radius needs only the squared distances between them.
+    """
+    return np.sqrt(_worst_radius_squared(*_corner_distances(tunnel, walls, lower, upper)))
+
+
+def boxes_within_reach(
+    tunnel: Tunnel,
+    walls: tuple[int, int, int],
+    lower: np.ndarray,
+    upper: np.ndarray,
+    limit: float,
+) -> np.ndarray:
+    """(N,) bool: box_reach_radius(...) <= limit, computing the exact radius only where the
+    corners' longest distance d leaves it open (a triangle's enclosing radius lies in
+    [d / 2, d / sqrt(3)])."""
+    d01, d02, d12 = _corner_distances(tunnel, walls, lower, upper)
+    n = d01.shape[0]
+    longest = np.maximum(
+        np.maximum(d01.reshape(n, 4).max(axis=1), d02.reshape(n, 4).max(axis=1)),
+        d12.reshape(n, 4).max(axis=1),
+    )
+    limit2 = limit * limit
+    ok = longest <= 3.0 * limit2 * (1 - 1e-12)
+    open_ = ~ok & (longest <= 4.0 * limit2 * (1 + 1e-12))
+    if open_.any():
+        exact = np.sqrt(_worst_radius_squared(d01[open_], d02[open_], d12[open_])) <= limit
+        ok[open_] = exact
+    return ok
 
 
 def box_liftable(
@@ -207,7 +243,7 @@ def box_liftable(
     """(N, 3) bool: limb a may be lifted from / placed into every posture of each box."""
     margin = EQUILIBRIUM_MARGIN * radius
     pairs_ok = pair_margins(cell, lower, upper) < -margin
-    reach_ok = box_reach_radius(tunnel, cell.walls, lower, upper) <= radius * (1 - REACH_MARGIN)
+    reach_ok = boxes_within_reach(tunnel, cell.walls, lower, upper, radius * (1 - REACH_MARGIN))
     return pairs_ok & reach_ok[:, None]
 
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .cells import FeasibleSet
-from .constraints import EQUILIBRIUM_MARGIN, REACH_MARGIN, box_reach_radius, pair_margins
+from .constraints import EQUILIBRIUM_MARGIN, REACH_MARGIN, boxes_within_reach, pair_margins
 from .tunnel import Tunnel
 
 
@@ -228,6 +228,6 @@ def _liftable(tunnel, cell, radius, lo, hi, margin, chunk: int = 200_000) -> np.
     for c0 in range(0, lo.shape[0], chunk):
         sl = slice(c0, c0 + chunk)
         pairs = pair_margins(cell, lo[sl], hi[sl]) < -margin
-        reach = box_reach_radius(tunnel, cell.walls, lo[sl], hi[sl]) <= radius * (1 - REACH_MARGIN)
+        reach = boxes_within_reach(tunnel, cell.walls, lo[sl], hi[sl], radius * (1 - REACH_MARGIN))
         out[sl] = pairs & reach[:, None]
     return out

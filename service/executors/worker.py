@@ -57,7 +57,7 @@ def worker_main(conn: Connection, parent_pid: int, config: WorkerConfig) -> None
     if config.memory_mb is not None:
         limit = config.memory_mb * 1024 * 1024
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-    import pcg.pipeline  # noqa: F401  (warm-up: the first task should not pay for imports)
+    warm_up()
 
     conn.send(("ready", os.getpid()))
     while True:
@@ -73,6 +73,24 @@ def worker_main(conn: Connection, parent_pid: int, config: WorkerConfig) -> None
             with job_context(job_id):
                 reply = run_task(conn, parent_pid, config, job_id, attempt, request, Path(job_dir))
             conn.send(reply)
+
+
+def warm_up() -> None:
+    """Import what every task needs before the worker says it is ready, so the first job pays
+    no more than the others: the planner and its solvers (HiGHS, scipy.sparse), the
+    request and result models, the archive writer (mcap, protobuf)."""
+    import highspy  # noqa: F401
+    import scipy.sparse  # noqa: F401
+
+    import pcg.conic  # noqa: F401
+    import pcg.pipeline  # noqa: F401
+    import schemas.convert  # noqa: F401
+    import schemas.request  # noqa: F401
+
+    try:
+        import service.archive.writer  # noqa: F401
+    except ImportError:
+        pass  # reported on each job's archive_error
 
 
 def run_task(
