@@ -289,16 +289,21 @@ def cspace_scenes(
     orient = cubes.orientation[order].astype(int)
     per_part = max(1, (MAX_MESSAGE_BYTES - 4096) // _CUBE_BYTES)
     meta = {"cubes_total": str(len(cubes)), "cubes_shown": str(len(order))}
+    colors = {o: _color(LIMB_COLORS[o] if o >= 0 else _NONE_RGBA, 0.3) for o in (-1, 0, 1, 2)}
+    centres, sizes, orients = centre.tolist(), size.tolist(), orient.tolist()
     for part, lo in enumerate(range(0, len(order), per_part)):
-        prims = [
-            CubePrimitive(
-                pose=_pose(*centre[i]),
-                size=Vector3(x=size[i, 0], y=size[i, 1], z=size[i, 2]),
-                color=_color(LIMB_COLORS[orient[i]] if orient[i] >= 0 else _NONE_RGBA, 0.3),
-            )
-            for i in range(lo, min(lo + per_part, len(order)))
-        ]
-        yield SceneUpdate(entities=[_entity(f"cspace/cubes/{part}", 0, meta, cubes=prims)])
+        entity = _entity(f"cspace/cubes/{part}", 0, meta)
+        # Filled in place (the same bytes as CubePrimitive(pose=..., size=..., color=...),
+        # about 3x faster: tens of thousands of cubes were half of a job's archive time).
+        for i in range(lo, min(lo + per_part, len(order))):
+            cube = entity.cubes.add()
+            position = cube.pose.position
+            position.x, position.y, position.z = centres[i]
+            cube.pose.orientation.w = 1.0
+            extent = cube.size
+            extent.x, extent.y, extent.z = sizes[i]
+            cube.color.CopyFrom(colors[orients[i]])
+        yield SceneUpdate(entities=[entity])
 
 
 def _sphere(p: Point3, radius: float, rgba: Sequence[float]) -> SpherePrimitive:
