@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -87,6 +88,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _examples() -> str:
-    from schemas.examples import example_names
+    """The packaged examples' names, read from pcg/examples without importing pcg or schemas
+    (numpy, pydantic): every ``pcg ... --help`` builds this help text."""
+    spec = importlib.util.find_spec("pcg")
+    folders = spec.submodule_search_locations if spec is not None else None
+    if not folders:
+        from schemas.examples import example_names
 
-    return ", ".join(example_names())
+        return ", ".join(example_names())
+    return ", ".join(sorted(path.stem for path in (Path(folders[0]) / "examples").glob("*.json")))
