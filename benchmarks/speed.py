@@ -32,6 +32,9 @@ DEFAULT_BASELINE = "325708b"
 # Segments of the generated winding tunnels (2 walls per segment), seed 0.
 TUNNEL30_SEGMENTS = 15
 TUNNEL600_SEGMENTS = 300
+# Its grid at R/6 holds about 8.6 million boxes, above PlanOptions.max_grid_boxes (6 million,
+# not settable in a request): with the default the plan is "undecided" (the level is refused).
+LONG_MAX_GRID_BOXES = 20_000_000
 QUOTED = {  # the figures, used where the baseline is not measured
     "long_seconds": 69.0,
     "long_peak_mb": 9.4 * 1024,
@@ -65,13 +68,18 @@ def _request(case: str) -> dict[str, Any]:
     raise ValueError(case)
 
 
-def _plan_once(doc: dict[str, Any]) -> Any:
+def _plan_once(doc: dict[str, Any], max_grid_boxes: int | None = None) -> Any:
+    import dataclasses
+
     import pcg
     from pcg.model import PlanOptions
     from schemas.convert import request_to_input
     from schemas.request import PlanRequest
 
     problem = request_to_input(PlanRequest.model_validate(doc), workers=PlanOptions().workers)
+    if max_grid_boxes is not None:
+        options = dataclasses.replace(problem.options, max_grid_boxes=max_grid_boxes)
+        problem = dataclasses.replace(problem, options=options)
     return pcg.plan(problem)
 
 
@@ -80,19 +88,19 @@ def child(case: str, repeat: int) -> None:
     warm = json.loads((ROOT / "pcg" / "examples" / "straight.json").read_text())
     _plan_once({**warm, "cubes_per_cell": "auto"})
     doc = _request(case)
+    limit = LONG_MAX_GRID_BOXES if case == "tunnel600" else None
     seconds, exchanges, stages = [], None, {}
     for _ in range(repeat):
         t0 = time.perf_counter()
-        out = _plan_once(doc)
+        out = _plan_once(doc, limit)
         seconds.append(time.perf_counter() - t0)
         exchanges = out.exchanges if out.status == "found" else out.status
         stages = dict(out.stats.seconds)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(
-        json.dumps(
-            {"seconds": seconds, "exchanges": exchanges, "stages": stages, "peak_mb": peak_mb}
-        )
-    )
+    # Forked cell workers (large tunnels) have their own peak: the largest one, reported beside.
+    workers_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    result = {"seconds": seconds, "exchanges": exchanges, "stages": stages}
+    print(json.dumps({**result, "peak_mb": peak_mb, "worker_peak_mb": workers_mb}))
 
 
 # --- parent --------------------------------------------------------------------------------
@@ -274,11 +282,14 @@ def main() -> int:
             cells = []
             for name in trees:
                 r = result[name]
-                cells.append(
-                    f"error {r['error']}"
-                    if "error" in r
-                    else f"{_median(r['seconds']):.2f} s ({r['exchanges']} exch)"
-                )
+                if "error" in r:
+                    cells.append(f"error {r['error']}")
+                    continue
+                cell = f"{_median(r['seconds']):.2f} s ({r['exchanges']} exch)"
+                if "certify" in r["stages"]:  # the baseline had no certificate
+                    rest = r["stages"]["total"] - r["stages"]["certify"]
+                    cell += f", {rest:.2f} s without certify"
+                cells.append(cell)
             label = f"{case}, auto, in-process" + (
                 f" ({2 * TUNNEL30_SEGMENTS} walls)" if case == "tunnel30" else ""
             )
@@ -306,11 +317,13 @@ def main() -> int:
                     ratio = f", {new['seconds'][0] / _median(paper_new['seconds']):.0f}x paper"
                 cell = (
                     f"{new['seconds'][0]:.1f} s{ratio}, peak {new['peak_mb']:.0f} MB "
-                    f"({new['exchanges']} exch)"
+                    f"(cell workers {new['worker_peak_mb']:.0f} MB each), "
+                    f"{new['exchanges']} exch"
                 )
             rows.append(
                 (
-                    f"{2 * TUNNEL600_SEGMENTS}-wall tunnel, in-process",
+                    f"{2 * TUNNEL600_SEGMENTS}-wall tunnel, in-process, max_grid_boxes "
+                    f"{LONG_MAX_GRID_BOXES:,}",
                     today,
                     cell,
                     "<= 120x paper, < 2048 MB",
