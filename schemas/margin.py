@@ -245,6 +245,22 @@ def probe_refused(value: float, reason: str, seconds: float, job_id: str | None 
     )
 
 
+def probe_died(value: float, reason: str, job_id: str | None = None) -> Probe:
+    """The probe of a plan whose process died (twice): undecided, reason ``died``."""
+    return Probe(
+        value=float(value),
+        status="undecided",
+        exchanges=None,
+        lower_bound=None,
+        optimal=None,
+        blocked_walls=None,
+        reached_walls=None,
+        undecided_reason=f"died: {reason}",
+        seconds=0.0,
+        job_id=job_id,
+    )
+
+
 def build_report(margin: MarginRequest, probes: list[Probe]) -> MarginReport:
     """The report of ``probes`` (any order) for ``margin``: ranges, thresholds and message."""
     low, high = margin.resolved_range()

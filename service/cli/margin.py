@@ -19,7 +19,8 @@ import json
 import sys
 import time
 from collections.abc import Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -98,6 +99,7 @@ class ProbeRun:
     refused: str = ""
     error: str = ""
     code: int = EXIT_FOUND
+    died: str = ""
 
 
 def cmd_margin(args: argparse.Namespace) -> int:
@@ -195,7 +197,13 @@ class ProbeFailed(Exception):
 def run_margin(margin: Any, workers: int, mcap_dir: str | None) -> tuple[Any, dict[float, Any]]:
     """Probe until pcg.margin.next_values has nothing left; the report and every probe's run."""
     from pcg.margin import next_values
-    from schemas.margin import MONOTONE, build_report, probe_from_result, probe_refused
+    from schemas.margin import (
+        MONOTONE,
+        build_report,
+        probe_died,
+        probe_from_result,
+        probe_refused,
+    )
     from service.local_fanout import available_cpus
 
     low, high = margin.resolved_range()
@@ -213,7 +221,9 @@ def run_margin(margin: Any, workers: int, mcap_dir: str | None) -> tuple[Any, di
             for run in prober.map(document, margin.vary, values, mcap_dir):
                 if run.error:
                     raise ProbeFailed(run.code, f"{margin.vary} {run.value:g}: {run.error}")
-                if run.result is None:
+                if run.died:
+                    probe = probe_died(run.value, run.died)
+                elif run.result is None:
                     probe = probe_refused(run.value, run.refused, run.seconds)
                 else:
                     probe = probe_from_result(run.value, run.result, run.seconds)
@@ -246,17 +256,45 @@ class _Prober:
     def map(
         self, document: dict[str, Any], vary: str, values: list[float], mcap_dir: str | None
     ) -> Iterator[ProbeRun]:
+        """The runs of ``values`` as they finish. A probe whose process died (e.g. killed for
+        its memory) is tried once more in a fresh pool; dying twice makes it undecided
+        (``died``), never a guess. A broken pool fails every probe in it, so all of them are
+        retried."""
         if self.pool is None:
             for value in values:
                 yield run_probe(document, vary, value, mcap_dir)
             return
-        pending: set[Future[ProbeRun]] = {
-            self.pool.submit(run_probe, document, vary, value, mcap_dir) for value in values
-        }
-        while pending:
-            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in sorted(finished, key=lambda f: f.result().value):
-                yield future.result()
+        attempts = dict.fromkeys(values, 0)
+        queue = list(values)
+        while queue:
+            pending = {
+                self.pool.submit(run_probe, document, vary, value, mcap_dir): value
+                for value in queue
+            }
+            queue = []
+            while pending:
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in sorted(finished, key=lambda f: pending[f]):
+                    value = pending.pop(future)
+                    try:
+                        yield future.result()
+                    except BrokenProcessPool as exc:
+                        attempts[value] += 1
+                        if attempts[value] < 2:
+                            queue.append(value)
+                        else:
+                            yield ProbeRun(value, 0.0, died=f"its process died twice ({exc})")
+                    except Exception as exc:  # e.g. MemoryError: the probe's answer is lost
+                        yield ProbeRun(value, 0.0, died=f"{type(exc).__name__}: {exc}")
+            if queue:
+                self._restart()
+
+    def _restart(self) -> None:
+        from service.local_fanout import process_context
+
+        if self.pool is not None:
+            self.pool.shutdown(wait=False, cancel_futures=True)
+        self.pool = ProcessPoolExecutor(self.processes, mp_context=process_context())
 
 
 def run_probe(
@@ -299,7 +337,9 @@ def run_probe(
 
 def probe_line(vary: str, run: ProbeRun) -> str:
     """``friction 0.2: traversable (35 exchanges, optimal >= 25), 18.3 s``."""
-    if run.refused:
+    if run.died:
+        text = f"undecided (died): {one_line(run.died, 160)}"
+    elif run.refused:
         text = f"NOT traversable (refused: {one_line(run.refused, 160)})"
     else:
         assert run.result is not None
