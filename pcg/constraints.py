@@ -155,7 +155,10 @@ def pair_margins(cell: CellConstraints, lower: np.ndarray, upper: np.ndarray) ->
         + np.einsum("nk,prk->npr", half, np.abs(coef))
         + cell.pairs[None, :, :, 3]
     )
-    return worst.max(axis=2)
+    # Elementwise maxima: a reduction over an axis of 4 is several times slower (same values).
+    return np.maximum(
+        np.maximum(worst[..., 0], worst[..., 1]), np.maximum(worst[..., 2], worst[..., 3])
+    )
 
 
 def radius_squared(a2: np.ndarray, b2: np.ndarray, c2: np.ndarray) -> np.ndarray:
@@ -223,11 +226,11 @@ def boxes_within_reach(
     corners' longest distance d leaves it open (a triangle's enclosing radius lies in
     [d / 2, d / sqrt(3)])."""
     d01, d02, d12 = _corner_distances(tunnel, walls, lower, upper)
-    n = d01.shape[0]
-    longest = np.maximum(
-        np.maximum(d01.reshape(n, 4).max(axis=1), d02.reshape(n, 4).max(axis=1)),
-        d12.reshape(n, 4).max(axis=1),
-    )
+    longest = d01[:, 0, 0].copy()
+    for d in (d01, d02, d12):
+        for i in (0, 1):
+            for j in (0, 1):
+                np.maximum(longest, d[:, i, j], out=longest)
     limit2 = limit * limit
     ok = longest <= 3.0 * limit2 * (1 - 1e-12)
     open_ = ~ok & (longest <= 4.0 * limit2 * (1 + 1e-12))

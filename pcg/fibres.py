@@ -15,6 +15,11 @@ import numpy as np
 
 from .grid import GridBoxes
 
+# Fibres are numbered through a table over all (cell, cell) keys when it has at most this many
+# entries per box (or DENSE_KEYS_MIN in all); beyond, by sorting the keys.
+DENSE_KEYS_PER_BOX = 8
+DENSE_KEYS_MIN = 1 << 20
+
 
 @dataclass
 class FibreSearch:
@@ -31,9 +36,18 @@ def _fibre_ids(boxes: GridBoxes, axis: int, members: np.ndarray) -> np.ndarray:
     ids = np.full(boxes.index.shape[0], -1, dtype=np.int64)
     if members.any():
         pair = boxes.index[members][:, others]
-        keys = pair[:, 0] * np.int64(boxes.index.max() + 1) + pair[:, 1]
-        _, inverse = np.unique(keys, return_inverse=True)
-        ids[members] = inverse.ravel()
+        span = np.int64(boxes.index.max() + 1)
+        keys = pair[:, 0] * span + pair[:, 1]
+        if span * span <= max(DENSE_KEYS_PER_BOX * keys.size, DENSE_KEYS_MIN):
+            # The rank of each key among the distinct keys (what np.unique's inverse is),
+            # from a table over all keys instead of a sort.
+            present = np.zeros(int(span * span), bool)
+            present[keys] = True
+            rank = np.cumsum(present) - 1
+            ids[members] = rank[keys]
+        else:
+            _, inverse = np.unique(keys, return_inverse=True)
+            ids[members] = inverse.ravel()
     return ids
 
 
