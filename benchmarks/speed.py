@@ -35,6 +35,7 @@ TUNNEL600_SEGMENTS = 300
 # Its grid at R/6 holds about 8.6 million boxes, above PlanOptions.max_grid_boxes (6 million,
 # not settable in a request): with the default the plan is "undecided" (the level is refused).
 LONG_MAX_GRID_BOXES = 20_000_000
+POLL_INTERVAL = 0.1  # seconds between two status requests of the service benchmark
 QUOTED = {  # the issue's figures, used where the baseline is not measured
     "long_seconds": 69.0,
     "long_peak_mb": 9.4 * 1024,
@@ -168,7 +169,8 @@ def _free_port() -> int:
 
 def _service(tree: Path, jobs: int) -> dict[str, float]:
     """Paper jobs per minute on a real ``pcg serve`` with 2 workers (from the first POST to the
-    last job finished), and the p95 of GET /v1/jobs/{id} polled meanwhile."""
+    last job seen finished), and the p95 of GET /v1/jobs/{id} polled meanwhile (the oldest
+    unfinished job, every POLL_INTERVAL)."""
     import httpx
 
     doc = json.loads((ROOT / "pcg" / "examples" / "paper.json").read_text())
@@ -195,15 +197,17 @@ def _service(tree: Path, jobs: int) -> dict[str, float]:
                 time.sleep(0.2)
             t0 = time.perf_counter()
             ids = [client.post("/v1/jobs", json=doc).json()["id"] for _ in range(jobs)]
-            pending, status_ms = set(ids), []
+            pending, status_ms = list(ids), []
             while pending:
-                for job_id in list(pending):
-                    s0 = time.perf_counter()
-                    job = client.get(f"/v1/jobs/{job_id}").json()
-                    status_ms.append(1000 * (time.perf_counter() - s0))
-                    if job["status"] in ("succeeded", "failed", "canceled"):
-                        pending.discard(job_id)
-                time.sleep(0.05)
+                # About 10 status requests a second (a client polling its jobs; polling in a
+                # tight loop would make the server, not the workers, the bottleneck).
+                job_id = pending[0]
+                s0 = time.perf_counter()
+                job = client.get(f"/v1/jobs/{job_id}").json()
+                status_ms.append(1000 * (time.perf_counter() - s0))
+                if job["status"] in ("succeeded", "failed", "canceled"):
+                    pending.pop(0)
+                time.sleep(POLL_INTERVAL)
                 if time.perf_counter() - t0 > 1800:
                     raise RuntimeError("the service's jobs did not finish in 30 minutes")
             elapsed = time.perf_counter() - t0
