@@ -14,7 +14,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 from pydantic_core import PydanticCustomError
 
-from pcg.margin import summarize
+from pcg.margin import effective_statuses, summarize
 from schemas.request import Finite, PlanRequest
 
 MarginParameter = Literal["friction", "robot_radius"]
@@ -269,6 +269,8 @@ def build_report(margin: MarginRequest, probes: list[Probe]) -> MarginReport:
     ordered = sorted(probes, key=lambda p: p.value)
     done = {p.value: p.status for p in ordered}
     ranges, thresholds = summarize(low, high, precision, done, monotone)
+    answers = effective_statuses(done, monotone)
+    undecided = [v for v, status in answers.items() if status == "undecided"]
     return MarginReport(
         vary=margin.vary,
         range=(low, high),
@@ -277,36 +279,40 @@ def build_report(margin: MarginRequest, probes: list[Probe]) -> MarginReport:
         ranges=[MarginRange(low=a, high=b, status=s) for a, b, s in ranges],  # type: ignore[arg-type]
         thresholds=thresholds,
         monotone=monotone,
-        message=margin_message(margin.vary, ranges, thresholds),
+        message=margin_message(margin.vary, ranges, thresholds, undecided),
     )
 
 
 def margin_message(
-    vary: str, ranges: list[tuple[float, float, str]], thresholds: list[tuple[float, float]]
+    vary: str,
+    ranges: list[tuple[float, float, str]],
+    thresholds: list[tuple[float, float]],
+    undecided: list[float] | None = None,
 ) -> str:
     """One sentence: "traversable for friction >= 0.18 (proven impassable <= 0.17)", or the
-    ranges listed when there is more than one change."""
+    decided ranges listed when the answer changes more than once; then "; undecided at V, ..."
+    for the ``undecided`` probe values (those monotonicity did not decide)."""
     name = vary.replace("_", " ")
     decided = [r for r in ranges if r[2] != "undecided"]
-    if not decided:
-        return f"undecided over the whole {name} range"
     kinds = [r[2] for r in decided]
-    if all(k == "traversable" for k in kinds):
-        return f"traversable for every {name} probed in [{ranges[0][0]:g}, {ranges[-1][1]:g}]"
-    if all(k == "impassable" for k in kinds):
-        return f"proven impassable for every {name} probed in [{ranges[0][0]:g}, {ranges[-1][1]:g}]"
-    if len(decided) == 2 and kinds == ["impassable", "traversable"]:
+    if not decided:
+        text = f"undecided over the whole {name} range"
+    elif all(k == "traversable" for k in kinds):
+        text = f"traversable for every {name} probed in [{decided[0][0]:g}, {decided[-1][1]:g}]"
+    elif all(k == "impassable" for k in kinds):
+        text = (
+            f"proven impassable for every {name} probed in [{decided[0][0]:g}, {decided[-1][1]:g}]"
+        )
+    elif kinds == ["impassable", "traversable"]:
         text = (
             f"traversable for {name} >= {decided[1][0]:g} (proven impassable <= {decided[0][1]:g})"
         )
-    elif len(decided) == 2 and kinds == ["traversable", "impassable"]:
+    elif kinds == ["traversable", "impassable"]:
         text = (
             f"traversable for {name} <= {decided[0][1]:g} (proven impassable >= {decided[1][0]:g})"
         )
     else:
         text = f"{name}: " + ", ".join(f"{s} [{a:g}, {b:g}]" for a, b, s in decided)
-    undecided = [r for r in ranges if r[2] == "undecided"]
-    wide = [r for r in undecided if not any(r[0] == t[0] and r[1] == t[1] for t in thresholds)]
-    if wide:
-        text += "; undecided in " + ", ".join(f"[{a:g}, {b:g}]" for a, b, _ in wide)
+    if undecided and decided:
+        text += "; undecided at " + ", ".join(f"{v:g}" for v in sorted(undecided))
     return text

@@ -75,6 +75,13 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
         default=0,
         help="probes planned at once (default 0: one per CPU; 1: in this process)",
     )
+    m.add_argument(
+        "--memory-mb",
+        type=int,
+        default=None,
+        help="address-space limit of each probe process in a pool (default: 3/4 of the "
+        "machine's memory shared by the processes; 0: none); a probe over it is undecided",
+    )
     m.add_argument("-o", "--output", metavar="REPORT.json", help="write the report JSON")
     m.add_argument("--svg", metavar="PLOT.svg", help="plot exchanges and bound against the value")
     m.add_argument(
@@ -111,7 +118,7 @@ def cmd_margin(args: argparse.Namespace) -> int:
     except UsageError as exc:
         return fail(EXIT_INVALID, str(exc))
     try:
-        report, runs = run_margin(margin, args.workers, args.mcap)
+        report, runs = run_margin(margin, args.workers, args.mcap, args.memory_mb)
     except MarginContradiction as exc:
         return fail(EXIT_FAILED, f"planner inconsistent: {exc}")
     except ProbeFailed as exc:
@@ -194,7 +201,9 @@ class ProbeFailed(Exception):
         self.code = code
 
 
-def run_margin(margin: Any, workers: int, mcap_dir: str | None) -> tuple[Any, dict[float, Any]]:
+def run_margin(
+    margin: Any, workers: int, mcap_dir: str | None, memory_mb: int | None = None
+) -> tuple[Any, dict[float, Any]]:
     """Probe until pcg.margin.next_values has nothing left; the report and every probe's run."""
     from pcg.margin import next_values
     from schemas.margin import (
@@ -216,7 +225,7 @@ def run_margin(margin: Any, workers: int, mcap_dir: str | None) -> tuple[Any, di
     runs: dict[float, ProbeRun] = {}
     probes = []
     done: dict[float, str] = {}
-    with _Prober(processes) as prober:
+    with _Prober(processes, probe_memory_mb(memory_mb, processes)) as prober:
         while values := next_values(low, high, precision, done, processes, margin.levels, monotone):
             for run in prober.map(document, margin.vary, values, mcap_dir):
                 if run.error:
@@ -238,15 +247,14 @@ def run_margin(margin: Any, workers: int, mcap_dir: str | None) -> tuple[Any, di
 class _Prober:
     """Plans probes in this process (one worker) or in a pool, yielding each as it finishes."""
 
-    def __init__(self, processes: int) -> None:
+    def __init__(self, processes: int, memory_mb: int | None = None) -> None:
         self.processes = processes
+        self.memory_mb = memory_mb
         self.pool: ProcessPoolExecutor | None = None
 
     def __enter__(self) -> _Prober:
         if self.processes > 1:
-            from service.local_fanout import process_context
-
-            self.pool = ProcessPoolExecutor(self.processes, mp_context=process_context())
+            self._restart()
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -294,7 +302,36 @@ class _Prober:
 
         if self.pool is not None:
             self.pool.shutdown(wait=False, cancel_futures=True)
-        self.pool = ProcessPoolExecutor(self.processes, mp_context=process_context())
+        self.pool = ProcessPoolExecutor(
+            self.processes,
+            mp_context=process_context(),
+            initializer=_limit_memory,
+            initargs=(self.memory_mb,),
+        )
+
+
+def probe_memory_mb(requested: int | None, processes: int) -> int | None:
+    """The address-space limit of each pool process in MiB: ``requested`` (0: none), by
+    default 3/4 of the machine's memory shared by ``processes``. Near a threshold a probe can
+    grow without bound (a cone probe at friction 0.185 reached 23 GB); the limit makes it an
+    undecided probe instead of a machine-wide out-of-memory kill. None when unknown."""
+    import os
+
+    if requested is not None:
+        return requested or None
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError):
+        return None
+    return max(256, int(0.75 * total / max(1, processes)) // (1024 * 1024))
+
+
+def _limit_memory(memory_mb: int | None) -> None:
+    if memory_mb is not None:
+        import resource
+
+        limit = memory_mb * 1024 * 1024
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
 
 def run_probe(
