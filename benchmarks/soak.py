@@ -58,7 +58,8 @@ class SoakConfig:
     cancels: int = 20
     restart: bool = True
     fill_disk: bool = True
-    finish_timeout: float = 300.0
+    finish_timeout: float = 3600.0
+    stall_timeout: float = 240.0
     seed: int = 1
     data_dir: Path | None = None
 
@@ -338,14 +339,21 @@ class Soak:
     # --- the end --------------------------------------------------------------------------
 
     def wait_finished(self) -> dict[str, dict[str, Any]]:
+        """Wait while jobs keep finishing: a job counts as lost only if nothing finished for
+        ``stall_timeout`` seconds (or ``finish_timeout`` passed), so a slow, loaded machine
+        makes a long run, not a false loss."""
         deadline = time.monotonic() + self.config.finish_timeout
+        stalled_at = time.monotonic() + self.config.stall_timeout
         jobs: dict[str, dict[str, Any]] = {}
         while True:
             for job_id in sorted(set(self.accepted) - {j for j, v in jobs.items() if _done(v)}):
                 resp = self._get(f"/v1/jobs/{job_id}")
                 if resp is not None and resp.status_code == 200:
                     jobs[job_id] = resp.json()
-            if all(_done(jobs.get(j)) for j in self.accepted) or time.monotonic() > deadline:
+                    if _done(jobs[job_id]):
+                        stalled_at = time.monotonic() + self.config.stall_timeout
+            now = time.monotonic()
+            if all(_done(jobs.get(j)) for j in self.accepted) or now > min(deadline, stalled_at):
                 return jobs
             time.sleep(0.5)
 

@@ -104,7 +104,12 @@ def test_a_server_stopped_mid_job_leaves_a_requeued_run(server: Server) -> None:
     # Last in the module: it stops the module's server and starts another on its data dir.
     job = server.submit(slow_request())
     server.wait(job["id"], planning, timeout=LOADED)
+    # What a worker stopped while writing its archive leaves (the soak benchmark caught one).
+    job_dir = server.data_dir / "jobs" / job["id"]
+    job_dir.mkdir(parents=True, exist_ok=True)
+    (job_dir / ".archive.mcap.1.1.tmp").write_bytes(b"\x89MCAP0\r\n")
     server.stop()
+    assert not job_dir.exists() or not any(job_dir.iterdir()), list(job_dir.iterdir())
     log_path = server.log_path.with_name("again.log")
     again = Server(server.data_dir, log_path, workers=1, shutdown_timeout=1).start()
     try:

@@ -14,7 +14,9 @@ pytestmark = pytest.mark.timeout(400)
 def test_every_accepted_job_finishes_valid_through_kills_restart_cancels_and_a_full_disk(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    config = SoakConfig(jobs=30, duration=36, kill_every=8, cancels=3, finish_timeout=240)
+    config = SoakConfig(
+        jobs=30, duration=36, kill_every=8, cancels=3, finish_timeout=300, stall_timeout=120
+    )
     soak = Soak(config)
     report = soak.run()
     print_report(report, config)
