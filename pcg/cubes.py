@@ -207,7 +207,10 @@ def _largest_cube(data: _ProgramData, max_iter: int | None) -> tuple[np.ndarray,
             program.second_order(a, np.concatenate([[1.0 - PROGRAM_MARGIN], data.base[limb]]), 3)
     program.power(-eye[[h[0], h[1], u]], np.zeros(3), 0.5)
     program.power(-eye[[u, h[2], t]], np.zeros(3), 2.0 / 3.0)
-    x, _ = conic.solve(-eye[t], program, max_iter)
+    try:
+        x, _ = conic.solve(-eye[t], program, max_iter)
+    except SolverFailure:
+        return None  # counted as a failed set, as cvxpy's SolverError is
     if x is None:
         return None
     return x[c][None], x[h][None]
