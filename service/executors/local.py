@@ -88,6 +88,7 @@ class WorkerInfo:
     job_id: str | None
     started_at: float
     address: str | None = None  # a Dask worker's address (None for a local process)
+    ready_at: float | None = None  # when it reported ready (None while it starts)
 
 
 class Executor(ABC):
@@ -137,6 +138,7 @@ class _Slot:
     task: Task | None = None
     ready: bool = False
     started_at: float = 0.0
+    ready_at: float | None = None
     failures: int = 0  # consecutive deaths before ready: backs off a broken environment
     not_before: float = 0.0
 
@@ -177,7 +179,7 @@ class SpawnPool(Executor):
         process.start()
         child_conn.close()
         slot.process, slot.conn, slot.task, slot.ready = process, parent_conn, None, False
-        slot.started_at = time.time()
+        slot.started_at, slot.ready_at = time.time(), None
         with self._info_lock:
             self._spawned += 1
         log.info("started worker pid %s", process.pid)
@@ -283,6 +285,7 @@ class SpawnPool(Executor):
                 alive=bool(s.process and s.process.is_alive()),
                 job_id=s.task.job_id if s.task else None,
                 started_at=s.started_at,
+                ready_at=s.ready_at,
             )
             for s in self._slots
         ]
@@ -329,7 +332,7 @@ class SpawnPool(Executor):
     def _handle(self, slot: _Slot, msg: tuple[Any, ...], events: list[Event]) -> None:
         kind = msg[0]
         if kind == "ready":
-            slot.ready, slot.failures = True, 0
+            slot.ready, slot.failures, slot.ready_at = True, 0, time.time()
             return
         job_id, attempt = msg[1], msg[2]
         task = slot.task

@@ -134,8 +134,8 @@ def test_the_time_limit_fails_a_job_and_the_next_gets_all_of_its_own(
     job = rig.finished(quick)
     assert job.status == JobStatus.succeeded, job
     (replacement,) = rig.scheduler.executor.workers()
-    assert job.started_at is not None
-    assert job.started_at - replacement.started_at > 0.5  # its imports: seconds, not ms
+    assert job.started_at is not None and replacement.ready_at is not None
+    assert replacement.started_at < replacement.ready_at <= job.started_at
 
 
 def test_a_canceled_job_loses_its_worker(make_rig: Callable[..., Rig]) -> None:
