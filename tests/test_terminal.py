@@ -114,3 +114,18 @@ def test_version_and_examples_in_help(capsys):
     assert capsys.readouterr().err == (
         f"unknown example 'nope'; known examples: {', '.join(example_names())}\n"
     )
+
+
+def test_the_progress_line_runs_no_thread_so_large_plans_still_fan_out() -> None:
+    # service.local_fanout forks cell workers only from a single-threaded process.
+    import threading
+
+    from service.cli.progress import ProgressLine
+    from service.local_fanout import local_workers
+
+    before = threading.active_count()
+    with ProgressLine(enabled=True, label="winding60") as line:
+        line.update("cubes", 0.5)
+        assert threading.active_count() == before
+        if before == 1:
+            assert local_workers(2, n_triples=10_000, p=10) == 2

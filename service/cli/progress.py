@@ -58,7 +58,10 @@ class ProgressLine(contextlib.AbstractContextManager["ProgressLine"]):
             transient=True,
             redirect_stdout=False,
             redirect_stderr=False,
-            refresh_per_second=8,
+            # No refresh thread: the planner forks cell workers (and check its design
+            # workers) only from a single-threaded process (service.local_fanout), so a thread
+            # here would make every plan on a terminal run serially.
+            auto_refresh=False,
         )
         self._task = self._progress.add_task(self._description(), total=1.0)
         self._progress.start()
@@ -86,7 +89,7 @@ class ProgressLine(contextlib.AbstractContextManager["ProgressLine"]):
                 # spinner); the next stage starts over.
                 task.finished_time = None
         # Drawn at once (the planner reports a few dozen times per plan), so that even a
-        # short stage shows; the refresh thread only keeps the clock and spinner moving.
+        # short stage shows; the clock and spinner move with each report.
         self._progress.update(
             self._task, completed=completed, description=self._description(), refresh=True
         )
