@@ -245,8 +245,11 @@ def probe_refused(value: float, reason: str, seconds: float, job_id: str | None 
     )
 
 
-def probe_died(value: float, reason: str, job_id: str | None = None) -> Probe:
-    """The probe of a plan whose process died (twice): undecided, reason ``died``."""
+def probe_undecided(
+    value: float, reason: str | None, seconds: float, job_id: str | None = None
+) -> Probe:
+    """The probe of a value that got no certified answer (its job failed or was canceled, its
+    process died): undecided, with ``reason``."""
     return Probe(
         value=float(value),
         status="undecided",
@@ -255,10 +258,15 @@ def probe_died(value: float, reason: str, job_id: str | None = None) -> Probe:
         optimal=None,
         blocked_walls=None,
         reached_walls=None,
-        undecided_reason=f"died: {reason}",
-        seconds=0.0,
+        undecided_reason=reason,
+        seconds=float(seconds),
         job_id=job_id,
     )
+
+
+def probe_died(value: float, reason: str, job_id: str | None = None) -> Probe:
+    """The probe of a plan whose process died (twice): undecided, reason ``died``."""
+    return probe_undecided(value, f"died: {reason}", 0.0, job_id)
 
 
 def build_report(margin: MarginRequest, probes: list[Probe]) -> MarginReport:

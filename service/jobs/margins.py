@@ -40,6 +40,7 @@ from schemas.margin import (
     probe_from_result,
     probe_refused,
     probe_request,
+    probe_undecided,
 )
 from schemas.request import PlanRequest
 from service.executors.worker import PLAN_FILE
@@ -224,15 +225,4 @@ class MarginCoordinator:
             path = self._jobs_dir / job.id / PLAN_FILE
             result = json.loads(path.read_text(encoding="utf-8"))
             return probe_from_result(probe.value, result, seconds, job.id)
-        return Probe(
-            value=probe.value,
-            status="undecided",
-            exchanges=None,
-            lower_bound=None,
-            optimal=None,
-            blocked_walls=None,
-            reached_walls=None,
-            undecided_reason=answer.reason,
-            seconds=seconds,
-            job_id=probe.job_id,
-        )
+        return probe_undecided(probe.value, answer.reason, seconds, probe.job_id)
