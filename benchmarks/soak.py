@@ -22,6 +22,7 @@ shortened version (about 60 s) in the suite.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import os
 import random
@@ -109,15 +110,13 @@ def _free_port() -> int:
 def _requests(count: int, rng: random.Random) -> list[dict[str, Any]]:
     """A mix of quick corridors of random length, the paper's tunnel, the bend, and a design
     that is impassable by construction (two corridors 200 apart)."""
-    sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
-    import tunnels
-
+    tunnels = _from_tests("tunnels")
     mix: list[dict[str, Any]] = []
-    for i in range(count):
+    for _ in range(count):
         kind = rng.random()
         if kind < 0.55:
             length = rng.choice(range(300, 420, 20))
-            mix.append(_corridor(length, i))
+            mix.append(tunnels.straight_request(length))
         elif kind < 0.7:
             mix.append(tunnels.example("paper"))
         elif kind < 0.85:
@@ -125,19 +124,6 @@ def _requests(count: int, rng: random.Random) -> list[dict[str, Any]]:
         else:
             mix.append(json.loads(json.dumps(tunnels.GAP)))
     return mix
-
-
-def _corridor(length: float, salt: int) -> dict[str, Any]:
-    L = float(length)
-    return {
-        "tunnel": {
-            "walls": [{"start": [-40, L], "end": [-40, 0]}, {"start": [40, 0], "end": [40, L]}]
-        },
-        "friction": 0.5,
-        "robot_radius": 60.0,
-        "start": [L - 20, L + 10, L + 30],
-        "target": [30 + salt % 7, 2 * L - 40, 2 * L - 20],
-    }
 
 
 class Soak:
@@ -320,7 +306,7 @@ class Soak:
                     self.report.healthz_degraded_seen = True
                     break
                 time.sleep(0.2)
-            probe = _corridor(300, 99_999)
+            probe = _from_tests("tunnels").straight_request(300)
             try:
                 resp = self.client.post("/v1/jobs", json=probe)
                 if resp.status_code == 507:
@@ -358,8 +344,7 @@ class Soak:
             time.sleep(0.5)
 
     def verify(self, jobs: dict[str, dict[str, Any]]) -> None:
-        sys.path[:0] = [str(ROOT / "tests")]
-        from plan_checker import check_plan
+        check_plan = _from_tests("plan_checker").check_plan
 
         r = self.report
         r.accepted = len(self.accepted)
@@ -438,6 +423,14 @@ class Soak:
         if self.report.ok and self.config.data_dir is None:
             shutil.rmtree(self.tmp, ignore_errors=True)
         return self.report
+
+
+def _from_tests(module: str) -> Any:
+    """A module of tests/: the shared tunnels and the independent plan checker."""
+    for entry in (str(ROOT), str(ROOT / "tests")):
+        if entry not in sys.path:
+            sys.path.insert(0, entry)
+    return importlib.import_module(module)
 
 
 def _done(job: dict[str, Any] | None) -> bool:

@@ -60,6 +60,22 @@ def example(name: str) -> dict:
 STRAIGHT = request(STRAIGHT_WALLS, [280, 310, 330], [30, 560, 580])
 """The straight example: limb 1 at (-40, 20), limbs 2, 3 at (40, 10), (40, 30); 250 cm up."""
 
+
+def straight_request(length: float, **extra) -> dict:
+    """Two parallel walls 80 apart and ``length`` long; climb from the bottom to the top."""
+    L = float(length)
+    return {
+        "tunnel": {
+            "walls": [{"start": [-40, L], "end": [-40, 0]}, {"start": [40, 0], "end": [40, L]}]
+        },
+        "friction": 0.5,
+        "robot_radius": 60.0,
+        "start": [L - 20, L + 10, L + 30],
+        "target": [30, 2 * L - 40, 2 * L - 20],
+        **extra,
+    }
+
+
 GAP = request(GAP_WALLS, [280, 310, 330], [880, 910, 930])
 """Start in the left corridor, target in the right one: no gait exists."""
 

@@ -214,21 +214,6 @@ def quick_request(cubes_per_cell: int | str = 10) -> dict[str, Any]:
     return {**example("straight"), "cubes_per_cell": cubes_per_cell}
 
 
-def straight_request(length: float, **extra: Any) -> dict[str, Any]:
-    """Two parallel walls 80 apart and ``length`` long; climb from the bottom to the top."""
-    L = float(length)
-    return {
-        "tunnel": {
-            "walls": [{"start": [-40, L], "end": [-40, 0]}, {"start": [40, 0], "end": [40, L]}]
-        },
-        "friction": 0.5,
-        "robot_radius": 60.0,
-        "start": [L - 20, L + 10, L + 30],
-        "target": [30, 2 * L - 40, 2 * L - 20],
-        **extra,
-    }
-
-
 def slow_request() -> dict[str, Any]:
     """A request that keeps a worker busy for about ten seconds (several on a two-worker Dask
     cluster): the 60-wall winding tunnel with p = 30 cubes per set, 288 cube programs of

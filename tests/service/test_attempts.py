@@ -20,7 +20,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import Server, quick_request, slow_request, straight_request
+from conftest import Server, quick_request, slow_request
+from tunnels import straight_request
 
 from schemas.jobs import AttemptOutcome
 from service.jobs.store import JobStore

@@ -14,8 +14,9 @@ from typing import Any
 
 import httpx
 import pytest
-from conftest import Server, quick_request, slow_request, straight_request, wait_until
+from conftest import Server, quick_request, slow_request, wait_until
 from prometheus_client.parser import text_string_to_metric_families
+from tunnels import straight_request
 
 pytestmark = pytest.mark.timeout(300)
 

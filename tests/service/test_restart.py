@@ -6,8 +6,9 @@ import os
 import time
 
 import pytest
-from conftest import quick_request, straight_request, wait_until
+from conftest import quick_request, wait_until
 from plan_checker import assert_valid_plan
+from tunnels import straight_request
 
 pytestmark = pytest.mark.timeout(600)
 
