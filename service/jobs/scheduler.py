@@ -231,7 +231,7 @@ class Scheduler:
         for task in interrupted:
             self._store.requeue(task.job_id, task.attempt, "the server shut down while it ran")
             # It runs again from the start: a half-written archive must not wait for that.
-            tidy_job_dir(self.job_dir(task.job_id), keep_results=False)
+            self._tidy(task.job_id, keep_results=False)
         if interrupted:
             log.info("requeued %d running job(s) for the next start", len(interrupted))
         self._running.clear()
