@@ -14,7 +14,7 @@ from pydantic import ValidationError
 from service.cad import CadError, CadOptions, is_drawing, read_request
 
 if TYPE_CHECKING:
-    from pcg.model import ProgressCallback
+    from pcg.model import PlanInput, ProgressCallback
 
 EXIT_FOUND, EXIT_FAILED, EXIT_INVALID, EXIT_NO_PATH, EXIT_UNDECIDED = 0, 1, 2, 3, 4
 EXIT_OF_STATUS = {"found": EXIT_FOUND, "no_path": EXIT_NO_PATH, "undecided": EXIT_UNDECIDED}
@@ -97,20 +97,14 @@ def plan_document(
     overrides the request's field of that name; ``progress(stage, fraction)`` is called as
     the planner's stages run."""
     from pcg.errors import PCGError
-    from pcg.validate import validate
-    from schemas.convert import output_to_result, request_to_input
-    from schemas.limits import DEFAULT_LIMITS
-    from schemas.request import PlanRequest
+    from schemas.convert import output_to_result
     from service.failures import failure_message, is_invalid_request
     from service.local_fanout import plan_locally
 
     started = time.perf_counter()
     try:
         fields = document if certify is None else {**document, "certify": certify}
-        # The service's limits (schemas.limits), so the CLI refuses what POST /v1/jobs refuses.
-        problem = request_to_input(PlanRequest.model_validate(fields), DEFAULT_LIMITS, workers)
-        validate(problem)  # as the service's precheck: refused before the solvers are loaded
-        output = plan_locally(problem, progress)
+        output = plan_locally(planner_input(fields, workers), progress)
     except (ValidationError, PCGError) as exc:
         message = failure_message(exc)
         if is_invalid_request(exc):
@@ -121,6 +115,20 @@ def plan_document(
     return Outcome(
         code, result, seconds=time.perf_counter() - started, request=document, output=output
     )
+
+
+def planner_input(document: dict[str, Any], workers: int = 0) -> PlanInput:
+    """The planner's input for a request document under the service's limits
+    (schemas.limits), so the CLI refuses what POST /v1/jobs refuses, checked as the service's
+    precheck is, before any solver is loaded. Raises ValidationError or pcg.errors.PCGError."""
+    from pcg.validate import validate
+    from schemas.convert import request_to_input
+    from schemas.limits import DEFAULT_LIMITS
+    from schemas.request import PlanRequest
+
+    problem = request_to_input(PlanRequest.model_validate(document), DEFAULT_LIMITS, workers)
+    validate(problem)
+    return problem
 
 
 def verdict(result: dict[str, Any]) -> str:

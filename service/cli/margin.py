@@ -39,6 +39,7 @@ from service.cli.common import (
     load_request,
     one_line,
     plan_document,
+    planner_input,
     verdict,
 )
 
@@ -179,14 +180,10 @@ def precheck(document: dict[str, Any]) -> str:
     """ "" when the planner accepts ``document`` (as plan_document checks it before solving),
     else the one-line reason ("request.start: ..." style, without planning)."""
     from pcg.errors import PCGError
-    from pcg.validate import validate
-    from schemas.convert import request_to_input
-    from schemas.limits import DEFAULT_LIMITS
-    from schemas.request import PlanRequest
     from service.failures import failure_message
 
     try:
-        validate(request_to_input(PlanRequest.model_validate(document), DEFAULT_LIMITS, 1))
+        planner_input(document, 1)
     except (ValidationError, PCGError) as exc:
         return str(failure_message(exc))
     return ""
@@ -345,17 +342,13 @@ def run_probe(
     budget (``certify`` overrides its field); a start or target infeasible at this value is
     refused (no planning)."""
     from pcg.errors import InfeasiblePosture, PCGError
-    from pcg.validate import validate
-    from schemas.convert import request_to_input
-    from schemas.limits import DEFAULT_LIMITS
     from schemas.margin import probe_request
-    from schemas.request import PlanRequest
     from service.failures import failure_message
 
     probe = probe_request(document, cast("MarginParameter", vary), value)
     started = time.perf_counter()
     try:
-        validate(request_to_input(PlanRequest.model_validate(probe), DEFAULT_LIMITS, 1))
+        planner_input(probe, 1)
     except InfeasiblePosture as exc:
         return ProbeRun(value, time.perf_counter() - started, refused=f"{exc.field}: {exc.reason}")
     except (ValidationError, PCGError) as exc:
@@ -377,11 +370,16 @@ def probe_line(vary: str, run: ProbeRun) -> str:
     if run.died:
         text = f"undecided (died): {one_line(run.died, 160)}"
     elif run.refused:
-        text = f"NOT traversable (refused: {one_line(run.refused, 160)})"
+        text = refused_verdict(run.refused)
     else:
         assert run.result is not None
         text = verdict(run.result)
     return f"{vary} {run.value:g}: {text}, {run.seconds:.2f} s"
+
+
+def refused_verdict(refused: str) -> str:
+    """The phrase of a probe whose start or target is infeasible at its value."""
+    return f"NOT traversable (refused: {one_line(refused, 160)})"
 
 
 def report_lines(report: Any) -> list[str]:
@@ -463,7 +461,7 @@ def check_margin(
     if run.error:
         return Outcome(run.code, error=f"{label}: {run.error}", seconds=outcome.seconds)
     if run.result is None:
-        code, text = EXIT_NO_PATH, f"NOT traversable (refused: {one_line(run.refused, 160)})"
+        code, text = EXIT_NO_PATH, refused_verdict(run.refused)
     else:
         code, text = EXIT_OF_STATUS[run.result["status"]], verdict(run.result)
     outcome.code = code
