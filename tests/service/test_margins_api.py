@@ -256,7 +256,11 @@ def test_cancel_stops_the_margin_and_its_probe_jobs(server: Server) -> None:
     resp = server.client.post(f"/v1/margins/{margin['id']}/cancel")
     assert resp.status_code == 200 and resp.json()["status"] == "canceled"
     asked = time.monotonic()
-    job_ids = [p["job_id"] for p in running["probes"] if p["job_id"]]
+    # The probes as the cancel found them: between the snapshot above and the cancel the
+    # coordinator may have attached the round's other probe job.
+    at_cancel = resp.json()["probes"]
+    job_ids = [p["job_id"] for p in at_cancel if p["job_id"]]
+    assert set(p["job_id"] for p in running["probes"] if p["job_id"]) <= set(job_ids)
     for job_id in job_ids:  # canceled in the margin's own transaction
         job = server.job(job_id)
         assert job["status"] == "canceled" and job["error"] == "canceled with its margin", job
@@ -269,7 +273,13 @@ def test_cancel_stops_the_margin_and_its_probe_jobs(server: Server) -> None:
     time.sleep(0.5)  # a coordinator tick or two: no new round for a canceled margin
     after = margin_of(server, margin["id"])
     assert after["status"] == "canceled" and after["report"] is None
-    assert [p["job_id"] for p in after["probes"] if p["job_id"]] == job_ids
+    # No new round; a job the coordinator created just before the cancel and attached just
+    # after it is canceled by the coordinator itself.
+    assert max(p["round"] for p in after["probes"]) == max(p["round"] for p in at_cancel)
+    late = [p["job_id"] for p in after["probes"] if p["job_id"] and p["job_id"] not in job_ids]
+    assert [p["job_id"] for p in after["probes"] if p["job_id"] in job_ids] == job_ids
+    for job_id in late:
+        assert server.job(job_id)["status"] == "canceled", server.job(job_id)
     again = server.client.post(f"/v1/margins/{margin['id']}/cancel")
     assert again.status_code == 200 and again.json()["status"] == "canceled"
     assert server.client.get(after["links"]["plot"]).status_code == 409
