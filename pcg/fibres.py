@@ -66,7 +66,6 @@ def search_fibres(
     limb = np.full(m, -1, dtype=np.int64)
     # A fibre holds the boxes sharing the other two cells; sources lift, members get placed.
     source_ids, member_order, member_start, activated = [], [], [], []
-    owner_of: list[np.ndarray] = []
     for a in range(3):
         ids = _fibre_ids(boxes, a, boxes.liftable[:, a])
         source_ids.append(ids)
@@ -76,7 +75,6 @@ def search_fibres(
         member_order.append(order)
         member_start.append(np.searchsorted(ids[order], np.arange(n_fibres + 1)))
         activated.append(np.zeros(n_fibres, bool))
-        owner_of.append(np.full(n_fibres, -1, dtype=np.int64))
     frontier = np.unique(np.atleast_1d(np.asarray(start_box, dtype=np.int64)))
     depth[frontier] = 0
     d = 0
@@ -92,6 +90,7 @@ def search_fibres(
                 int(sum(x.sum() for x in activated)),
             )
         d += 1
+        reached: list[np.ndarray] = []
         for a in range(3):
             ids = source_ids[a][frontier]
             ok = ids >= 0
@@ -100,29 +99,31 @@ def search_fibres(
             ids, src = ids[fresh], src[fresh]
             if not ids.size:
                 continue
-            # Each fibre's owner is its first source in frontier order (the last write of the
-            # reversed assignment wins); masks instead of sorting keep a level O(its size).
-            owner_of[a][ids[::-1]] = src[::-1]
-            activated[a][ids] = True
-            mark = np.zeros(activated[a].shape[0], bool)
-            mark[ids] = True
-            fibres = np.flatnonzero(mark)
+            # Each fibre's owner is its first source in frontier order. Every step of a level
+            # costs O(k log k) in the level's own size k, never O(all boxes or fibres): a long
+            # tunnel has thousands of levels.
+            fibres, first = np.unique(ids, return_index=True)
+            owner_of = src[first]
+            activated[a][fibres] = True
             lo, hi = member_start[a][fibres], member_start[a][fibres + 1]
             counts = hi - lo
-            if not counts.sum():
+            total = int(counts.sum())
+            if not total:
                 continue
             pos = np.repeat(lo - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts) + np.arange(
-                counts.sum()
+                total
             )
             # A box lies on one fibre per axis, so an axis never yields it twice.
             members = member_order[a][pos]
-            owner = np.repeat(owner_of[a][fibres], counts)
+            owner = np.repeat(owner_of, counts)
             fresh_members = depth[members] < 0
             members, owner = members[fresh_members], owner[fresh_members]
             depth[members] = d
             parent[members] = owner
             limb[members] = a
-        frontier = np.flatnonzero(depth == d)
+            reached.append(members)
+        # In box order, as a scan of depth == d would give (the owners depend on the order).
+        frontier = np.sort(np.concatenate(reached)) if reached else np.empty(0, np.int64)
     return FibreSearch(depth, parent, limb, -1, -1, int(sum(x.sum() for x in activated)))
 
 
