@@ -29,8 +29,8 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_BASELINE = "325708b"
-# Segments of the generated winding tunnels (2 walls per segment), seed 0.
-TUNNEL30_SEGMENTS = 15
+# Segments of the generated 600-wall winding tunnel (2 walls per segment), seed 0; the shipped
+# example winding30 is the same recipe with 15 segments.
 TUNNEL600_SEGMENTS = 300
 # Its grid at R/6 holds about 8.6 million boxes, above PlanOptions.max_grid_boxes (6 million,
 # not settable in a request): with the default the plan is "undecided" (the level is refused).
@@ -59,11 +59,9 @@ def _tunnel_request(segments: int) -> dict[str, Any]:
 
 
 def _request(case: str) -> dict[str, Any]:
-    if case in ("paper", "winding60"):
+    if case in ("paper", "winding60", "winding30"):
         doc = json.loads((ROOT / "pcg" / "examples" / f"{case}.json").read_text())
         return {**doc, "cubes_per_cell": "auto"}
-    if case == "tunnel30":
-        return _tunnel_request(TUNNEL30_SEGMENTS)
     if case == "tunnel600":
         return _tunnel_request(TUNNEL600_SEGMENTS)
     raise ValueError(case)
@@ -277,11 +275,11 @@ def main() -> int:
                 )
             )
         inproc: dict[str, dict[str, dict[str, Any]]] = {}
-        for case in ("paper", "winding60", "tunnel30"):
+        for case in ("paper", "winding60", "winding30"):
             inproc[case] = {
                 name: _run_child(tree, case, args.repeat, 1800) for name, tree in trees.items()
             }
-        targets = {"paper": "<= 0.4 s", "winding60": "<= 1.5 s", "tunnel30": "<= 2 s"}
+        targets = {"paper": "<= 0.4 s", "winding60": "<= 1.5 s", "winding30": "<= 2 s"}
         for case, result in inproc.items():
             cells = []
             for name in trees:
@@ -294,9 +292,7 @@ def main() -> int:
                     rest = r["stages"]["total"] - r["stages"]["certify"]
                     cell += f", {rest:.2f} s without certify"
                 cells.append(cell)
-            label = f"{case}, auto, in-process" + (
-                f" ({2 * TUNNEL30_SEGMENTS} walls)" if case == "tunnel30" else ""
-            )
+            label = f"{case}, auto, in-process"
             rows.append((label, cells[0], cells[1], targets[case]))
         if not args.no_long:
             new = _run_child(ROOT, "tunnel600", 1, 3600)

@@ -2,7 +2,10 @@
 
 The automatic mode must find a gait within 1.5 times the reference's exchanges, with every
 footpad in flight given a segment at least 1% of R wide; the literal modes (p = 5, 10) may lose
-the gait (pcg-notes.md) but whatever they find must pass the checker.
+the gait (pcg-notes.md) but whatever they find must pass the checker. The reference is too slow
+on the long examples (30 and 60 walls) and the cone, so those are held to the exchanges the
+automatic mode found when they were shipped (issue 13: speed work must not worsen a plan) and to
+their certificates' bounds.
 """
 
 from __future__ import annotations
@@ -12,16 +15,31 @@ import math
 import pytest
 from reference_planner import reference_exchanges
 from support import moved_segment_widths, plan_checked
-from tunnels import EXAMPLE_NAMES, example, with_mode
+from tunnels import EXAMPLE_NAMES, EXAMPLES_DIR, example, with_mode
 
 # Reference grid spacing per example (cm): finer where it stays fast.
 SPACING = {"straight": 2.0, "paper": 3.0, "bend": 3.0}
 RATIO = 1.5
 MIN_SEGMENT_FRACTION = 0.01
+# Exchanges of the automatic mode when these were shipped: a plan may only get shorter.
+RECORDED_EXCHANGES = {"winding30": 87, "winding60": 160, "cone": 35}
 
 
 def test_the_examples_are_all_covered():
     assert set(SPACING) == set(EXAMPLE_NAMES)
+    shipped = {path.stem for path in EXAMPLES_DIR.glob("*.json")}
+    assert shipped == set(SPACING) | set(RECORDED_EXCHANGES)
+
+
+@pytest.mark.parametrize("name", sorted(RECORDED_EXCHANGES))
+def test_long_examples_keep_their_gaits_and_bounds(name):
+    req = example(name)
+    radius = float(req["robot_radius"])
+    out, result = plan_checked(req, min_segment=MIN_SEGMENT_FRACTION * radius)
+    assert out.status == "found"
+    assert out.exchanges <= RECORDED_EXCHANGES[name]
+    assert out.certificate is not None
+    assert 1 <= out.certificate.lower_bound <= out.exchanges
 
 
 @pytest.mark.parametrize("name", EXAMPLE_NAMES)
