@@ -5,6 +5,12 @@ The automatic mode's two programs (a set's largest cube, and the widening of a g
 and built once per call, so cvxpy's modelling layer cost more than the solves, and importing
 cvxpy (which imports scipy.stats) took most of a ``pcg plan`` process. The programs here are
 the same mathematics as before, written as constraint rows.
+
+Clarabel's Python interface reads a sparse matrix by its attributes only (``data``,
+``indices``, ``indptr``, ``shape``, ``has_canonical_format``), so :class:`CscMatrix` builds that
+form with numpy and scipy.sparse (whose import took about 0.12 s of a ``pcg plan`` process) is
+never loaded. The layout is scipy's for the same rows: entries sorted by column, then row;
+duplicates summed; an explicit zero of sparse rows kept, a zero of dense rows dropped.
 """
 
 from __future__ import annotations
@@ -12,9 +18,76 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import sparse
 
 from .errors import SolverFailure
+
+
+@dataclass(frozen=True)
+class SparseRows:
+    """Rows given as entries: ``data[i]`` at (``row[i]``, ``col[i]``) of a ``shape`` matrix,
+    duplicates summed (scipy's COO convention)."""
+
+    shape: tuple[int, int]
+    data: np.ndarray
+    row: np.ndarray
+    col: np.ndarray
+
+    @classmethod
+    def of(cls, shape: tuple[int, int], data, row, col) -> SparseRows:
+        return cls(
+            shape,
+            np.asarray(data, float).reshape(-1),
+            np.asarray(row, np.int64).reshape(-1),
+            np.asarray(col, np.int64).reshape(-1),
+        )
+
+    @classmethod
+    def dense(cls, a: np.ndarray) -> SparseRows:
+        """The nonzero entries of a dense (m, n) array."""
+        row, col = np.nonzero(a)
+        return cls.of(a.shape, a[row, col], row, col)
+
+    @classmethod
+    def select(cls, indices: np.ndarray, n: int, value: float = 1.0) -> SparseRows:
+        """Rows of ``value`` times the n x n identity: row i holds ``value`` at indices[i]."""
+        m = len(indices)
+        return cls.of((m, n), np.full(m, value), np.arange(m), indices)
+
+    def __add__(self, other: SparseRows) -> SparseRows:
+        """Both entries; where they meet they are summed (a zero sum stays an entry)."""
+        if self.shape != other.shape:
+            raise ValueError(f"shapes {self.shape} and {other.shape} differ")
+        return SparseRows.of(
+            self.shape,
+            np.concatenate([self.data, other.data]),
+            np.concatenate([self.row, other.row]),
+            np.concatenate([self.col, other.col]),
+        )
+
+
+@dataclass(frozen=True)
+class CscMatrix:
+    """A compressed sparse column matrix in the attributes Clarabel reads: row ``indices`` and
+    values ``data`` of column j at ``indptr[j]:indptr[j + 1]``, rows ascending, no duplicates."""
+
+    shape: tuple[int, int]
+    data: np.ndarray
+    indices: np.ndarray
+    indptr: np.ndarray
+    has_canonical_format: bool = True
+
+    @classmethod
+    def from_rows(cls, rows: SparseRows) -> CscMatrix:
+        m, n = rows.shape
+        order = np.lexsort((rows.row, rows.col))
+        row, col, data = rows.row[order], rows.col[order], rows.data[order]
+        first = np.ones(len(row), bool)
+        first[1:] = (row[1:] != row[:-1]) | (col[1:] != col[:-1])
+        starts = np.flatnonzero(first)
+        summed = np.add.reduceat(data, starts) if len(starts) else data
+        indptr = np.zeros(n + 1, np.int64)
+        np.cumsum(np.bincount(col[starts], minlength=n), out=indptr[1:])
+        return cls((m, n), summed, row[starts], indptr)
 
 
 @dataclass
@@ -23,15 +96,15 @@ class ConicRows:
     order of their rows)."""
 
     n: int
-    rows: list[np.ndarray | sparse.spmatrix] = field(default_factory=list)
+    rows: list[np.ndarray | SparseRows] = field(default_factory=list)
     rhs: list[np.ndarray] = field(default_factory=list)
     cones: list[tuple[str, int, float]] = field(default_factory=list)
 
-    def at_most(self, a: np.ndarray | sparse.spmatrix, b: np.ndarray) -> None:
+    def at_most(self, a: np.ndarray | SparseRows, b: np.ndarray) -> None:
         """a x <= b, row-wise ((m, n), (m,))."""
         self._add(a, np.asarray(b, float).reshape(-1), ("nonneg", a.shape[0], 0.0))
 
-    def second_order(self, a: np.ndarray | sparse.spmatrix, b: np.ndarray, size: int) -> None:
+    def second_order(self, a: np.ndarray | SparseRows, b: np.ndarray, size: int) -> None:
         """Consecutive second-order cones of ``size`` rows each: for every block, with
         s = b - a x, ||s[1:]|| <= s[0]."""
         for _ in range(a.shape[0] // size):
@@ -42,7 +115,7 @@ class ConicRows:
         """(u, v, w) = b - a x with u^alpha v^(1 - alpha) >= |w|, u, v >= 0."""
         self._add(a, b, ("pow", 3, alpha))
 
-    def exponential(self, a: np.ndarray | sparse.spmatrix, b: np.ndarray) -> None:
+    def exponential(self, a: np.ndarray | SparseRows, b: np.ndarray) -> None:
         """Consecutive exponential cones, 3 rows each: (u, v, w) = b - a x with
         v exp(u / v) <= w, v > 0."""
         for _ in range(a.shape[0] // 3):
@@ -50,7 +123,7 @@ class ConicRows:
         self._add(a, b, None)
 
     def _add(
-        self, a: np.ndarray | sparse.spmatrix, b: np.ndarray, cone: tuple[str, int, float] | None
+        self, a: np.ndarray | SparseRows, b: np.ndarray, cone: tuple[str, int, float] | None
     ) -> None:
         if a.shape[0]:
             self.rows.append(a)
@@ -79,16 +152,13 @@ def solve(
         "exp": lambda _, __: clarabel.ExponentialConeT(),
     }
     cones = [kinds[kind](size, alpha) for kind, size, alpha in program.cones]
-    if any(sparse.issparse(rows) for rows in program.rows):
-        a = sparse.vstack([sparse.csr_matrix(rows) for rows in program.rows], format="csc")
-    else:
-        a = sparse.csc_matrix(np.concatenate(program.rows))
+    a = CscMatrix.from_rows(stack_rows(program.n, program.rows))
     b = np.concatenate(program.rhs)
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     if max_iter is not None:
         settings.max_iter = max_iter
-    p = sparse.csc_matrix((program.n, program.n))
+    p = CscMatrix.from_rows(SparseRows.of((program.n, program.n), [], [], []))
     try:
         result = clarabel.DefaultSolver(p, np.asarray(q, float), a, b, cones, settings).solve()
     except Exception as exc:
@@ -99,3 +169,19 @@ def solve(
     if status.startswith("Almost") and "Solved" in status:
         return np.array(result.x), True
     return None, False
+
+
+def stack_rows(n: int, blocks: list[np.ndarray | SparseRows]) -> SparseRows:
+    """The blocks one below the other as one (sum of rows, n) SparseRows."""
+    parts = [
+        block if isinstance(block, SparseRows) else SparseRows.dense(block) for block in blocks
+    ]
+    offsets = np.cumsum([0] + [part.shape[0] for part in parts])
+    return SparseRows.of(
+        (int(offsets[-1]), n),
+        np.concatenate([part.data for part in parts]),
+        np.concatenate(
+            [part.row + offset for part, offset in zip(parts, offsets[:-1], strict=True)]
+        ),
+        np.concatenate([part.col for part in parts]),
+    )

@@ -13,9 +13,9 @@ The result is checked corner by corner; if anything fails, the search's own segm
 from __future__ import annotations
 
 import numpy as np
-from scipy import sparse
 
 from . import conic
+from .conic import SparseRows
 from .constraints import CORNER_SIGNS, EQUILIBRIUM_MARGIN, box_liftable, cell_constraints
 from .errors import SolverFailure
 from .search import BoxPath
@@ -76,21 +76,18 @@ def widen_path(
     program.second_order(*reach, 3)
     floor = np.minimum(orig[:, 1] - orig[:, 0], min_width / scale)
     lo_i, hi_i, t_i = np.arange(n), n + np.arange(n), 2 * n + n_z + np.arange(n)
-    eye = sparse.identity(size, format="csr")
-    program.at_most(-eye[lo_i], -wall_lo)
-    program.at_most(eye[hi_i], wall_hi)
-    program.at_most(eye[lo_i] - eye[hi_i], -floor * (1 - 1e-6))
+    program.at_most(SparseRows.select(lo_i, size, -1.0), -wall_lo)
+    program.at_most(SparseRows.select(hi_i, size), wall_hi)
+    program.at_most(
+        SparseRows.select(lo_i, size) + SparseRows.select(hi_i, size, -1.0), -floor * (1 - 1e-6)
+    )
     # (t_i, 1, hi_i - lo_i) in the exponential cone, i.e. exp(t_i) <= hi_i - lo_i.
     cone = np.arange(n)
-    exp_rows = sparse.csr_matrix(
-        (
-            np.concatenate([-np.ones(n), np.ones(n), -np.ones(n)]),
-            (
-                np.concatenate([3 * cone, 3 * cone + 2, 3 * cone + 2]),
-                np.concatenate([t_i, lo_i, hi_i]),
-            ),
-        ),
-        shape=(3 * n, size),
+    exp_rows = SparseRows.of(
+        (3 * n, size),
+        np.concatenate([-np.ones(n), np.ones(n), -np.ones(n)]),
+        np.concatenate([3 * cone, 3 * cone + 2, 3 * cone + 2]),
+        np.concatenate([t_i, lo_i, hi_i]),
     )
     program.exponential(exp_rows, np.tile([0.0, 1.0, 0.0], n))
     q = np.zeros(size)
@@ -123,7 +120,7 @@ def _friction_rows(
     radius: float,
     n: int,
     size: int,
-) -> tuple[sparse.csr_matrix, np.ndarray]:
+) -> tuple[SparseRows, np.ndarray]:
     """The friction rows of both bracing pairs of every state at the worst corner:
     coef.centre + |coef|.half + c0 <= -margin, in units of R (variables lo, hi of x)."""
     data, rows, cols, rhs = [], [], [], []
@@ -150,8 +147,7 @@ def _friction_rows(
                         const += coef[l] * centre + abs(coef[l]) * half
                 rhs.append((-_SAFETY * EQUILIBRIUM_MARGIN * radius - const) / radius)
                 row += 1
-    a = sparse.csr_matrix((data, (rows, cols)), shape=(row, size))
-    return a, np.array(rhs, float)
+    return SparseRows.of((row, size), data, rows, cols), np.array(rhs, float)
 
 
 def _reach_rows(
@@ -162,7 +158,7 @@ def _reach_rows(
     radius: float,
     n: int,
     size: int,
-) -> tuple[sparse.csr_matrix, np.ndarray]:
+) -> tuple[SparseRows, np.ndarray]:
     """Second-order cone rows, 3 per state, corner and limb: the corner point of limb l,
     (start_w + (s - offset_w) t_w) / R with s its interval's lo or hi (a variable, or fixed),
     lies within 1 - 1e-7 of the state's disc centre for that corner."""
@@ -189,8 +185,7 @@ def _reach_rows(
                 point = base if p >= 0 else base + tangent * fixed[j, l, end]
                 rhs.append([1.0 - 1e-7, *point])
                 row += 3
-    a = sparse.csr_matrix((data, (rows, cols)), shape=(row, size))
-    return a, np.array(rhs, float).reshape(-1)
+    return SparseRows.of((row, size), data, rows, cols), np.array(rhs, float).reshape(-1)
 
 
 def _certified(tunnel, path: BoxPath, walls, mu, radius) -> bool:

@@ -5,9 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from service.cad import CadOptions
@@ -77,6 +75,8 @@ def cmd_check(args: argparse.Namespace) -> int:
             cases = _report(names, check_remotely(client, names, args, cad, line), line)
     elif processes > 1:
         # Designs side by side, each planned in one process; lines keep the files' order.
+        from concurrent.futures import ProcessPoolExecutor  # only here: 15 ms at every start
+
         from service.local_fanout import process_context
 
         many = len(names)
@@ -216,6 +216,8 @@ def junit_xml(cases: Sequence[tuple[str, Outcome]], undecided_ok: bool = False) 
     """A JUnit XML report: one testsuite, one testcase per design file. A proven "no path" is a
     failure; an undecided design is an error (skipped with ``undecided_ok``), as is an invalid
     one."""
+    import xml.etree.ElementTree as ET  # only for --junit: not loaded at every start
+
     failures = sum(1 for _, o in cases if o.result is not None and o.code == EXIT_NO_PATH)
     undecided = sum(1 for _, o in cases if o.result is not None and o.code == EXIT_UNDECIDED)
     errors = sum(1 for _, o in cases if o.result is None) + (0 if undecided_ok else undecided)

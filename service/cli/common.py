@@ -99,12 +99,15 @@ def plan_document(
     from pcg.errors import PCGError
     from schemas.convert import output_to_result
     from service.failures import failure_message, is_invalid_request
-    from service.local_fanout import plan_locally
 
     started = time.perf_counter()
     try:
         fields = document if certify is None else {**document, "certify": certify}
-        output = plan_locally(planner_input(fields, workers), progress)
+        problem = planner_input(fields, workers)
+        # After the checks: an invalid request need not load the fork machinery (15 ms).
+        from service.local_fanout import plan_locally
+
+        output = plan_locally(problem, progress)
     except (ValidationError, PCGError) as exc:
         message = failure_message(exc)
         if is_invalid_request(exc):

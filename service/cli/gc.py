@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import sqlite3
 from pathlib import Path
 
 from service.cli.common import EXIT_INVALID, fail
@@ -40,6 +39,8 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 
 def cmd_gc(args: argparse.Namespace) -> int:
+    import sqlite3  # here, not at every start of pcg (10 ms)
+
     from service.datadir import DB_FILE, JOBS_DIR
     from service.jobs.retention import Policy, Victim, sweep
     from service.jobs.store import JobStore

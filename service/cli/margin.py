@@ -19,8 +19,6 @@ import json
 import sys
 import time
 from collections.abc import Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -44,6 +42,8 @@ from service.cli.common import (
 )
 
 if TYPE_CHECKING:
+    from concurrent.futures import ProcessPoolExecutor
+
     from schemas.margin import MarginParameter
 
 VARIED = ("friction", "robot_radius")
@@ -265,6 +265,9 @@ class _Prober:
         its memory) is tried once more in a fresh pool; dying twice makes it undecided
         (``died``), never a guess. A broken pool fails every probe in it, so all of them are
         retried."""
+        from concurrent.futures import FIRST_COMPLETED, wait  # only with a pool (15 ms import)
+        from concurrent.futures.process import BrokenProcessPool
+
         if self.pool is None:
             for value in values:
                 yield run_probe(document, vary, value, mcap_dir)
@@ -295,6 +298,8 @@ class _Prober:
                 self._restart()
 
     def _restart(self) -> None:
+        from concurrent.futures import ProcessPoolExecutor  # only with a pool (15 ms import)
+
         from service.local_fanout import process_context
 
         if self.pool is not None:
