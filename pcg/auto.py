@@ -18,13 +18,14 @@ Beyond the paper (see the README's algorithm section):
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from .cells import FeasibleSet
-from .fibres import FibreSearch, fibre_path, search_fibres
+from .fibres import BOX_DTYPE, FibreSearch, fibre_path, search_fibres
 from .grid import AxisGrid, GridBoxes, axis_grids, enumerate_boxes
 from .model import Boxes, GaitSearch, GraphRecord, PlanInput, ProgressCallback, Stats
 from .planning import Planning
@@ -49,12 +50,12 @@ def plan_auto(planning: Planning, problem: PlanInput, persist: bool = False) -> 
     (lower, upper) (1, 3) arrays. ``persist``: keep refining where no new cells are reached
     (the outer cover says S and T may still connect), up to the finest level and the box
     limit."""
-    tunnel, sets, set_cubes = planning.tunnel, planning.sets, planning.set_cubes
-    ends, stats, report = planning.ends, planning.stats, planning.report
-    radius = float(problem.robot_radius)
     options = problem.options
+    radius = float(problem.robot_radius)
     tolerance = options.min_segment_fraction * radius
-    usable, sides = _set_thickness(set_cubes, tolerance * FALLBACK_TOLERANCE_FACTOR)
+    usable, sides = _set_thickness(planning.set_cubes, tolerance * FALLBACK_TOLERANCE_FACTOR)
+    levels = _Levels(planning.tunnel, planning.sets, usable, sides, problem, planning.ends)
+    stats = planning.stats
     stats.seconds["search"] = 0.0
     stats.seconds["widen"] = 0.0
     history: list[dict[str, object]] = []
@@ -65,19 +66,28 @@ def plan_auto(planning: Planning, problem: PlanInput, persist: bool = False) -> 
     fallback: _Attempt | None = None
     attempt = _Attempt()
     for floor in phases:
-        attempt = _refine(
-            tunnel, sets, usable, sides, floor, problem, ends, stats, history, report, persist
-        )
+        # The previous phase's level goes before this one enumerates (fallback keeps its gait).
+        attempt = _Attempt()
+        attempt = _refine(levels, floor, stats, history, planning.report, persist)
         if attempt.path is None:
             break
         if attempt.narrowest >= tolerance * (1 - 1e-6):
             break
         if fallback is None or attempt.narrowest > fallback.narrowest:
-            fallback = attempt
+            # Only its gait and how to build its level again are kept while the next phase
+            # enumerates a grid of about the same size (holding both levels doubled the peak).
+            fallback = attempt.without_level_data()
     chosen = attempt
     if fallback is not None and (chosen.path is None or chosen.narrowest < fallback.narrowest):
-        chosen = fallback
+        del attempt, chosen  # the phase that lost: free its level before rebuilding
+        chosen = _rebuilt(levels, fallback, stats)
     stats.detail["grid_levels"] = history
+    return _gait_search(levels, chosen, tolerance, stats)
+
+
+def _gait_search(levels: _Levels, chosen: _Attempt, tolerance: float, stats: Stats) -> GaitSearch:
+    """The output of the chosen level (its boxes, the graph as searched, the reached boxes)
+    and its figures in ``stats``."""
     if chosen.boxes is None or chosen.search is None:
         empty = Boxes(
             np.empty((0, 3)),
@@ -101,15 +111,52 @@ def plan_auto(planning: Planning, problem: PlanInput, persist: bool = False) -> 
     stats.graph_nodes = int((search.depth >= 0).sum()) + 2
     stats.graph_edges = int((search.parent >= 0).sum())
     cells_with_boxes = _distinct_walls(boxes.wall)
-    used = [i for i in usable if sets[i].cell.walls in cells_with_boxes]
-    reached = np.flatnonzero(search.depth >= 0)
+    used = [i for i in levels.usable if levels.sets[i].cell.walls in cells_with_boxes]
+    reached = np.flatnonzero(search.depth >= 0).astype(BOX_DTYPE)
     return GaitSearch(chosen.path, out_boxes, used, graph, boxes.wall, reached)
+
+
+@dataclass(frozen=True)
+class _Levels:
+    """What every grid level of one plan is built from: the tunnel, the usable sets and their
+    largest cubes' sides (``sides[i]``), the problem and its end postures."""
+
+    tunnel: Tunnel
+    sets: list[FeasibleSet]
+    usable: list[int]
+    sides: dict[int, np.ndarray]
+    problem: PlanInput
+    ends: Endpoints
+
+    def cell(self, scale: float, floor: float) -> float:
+        radius = float(self.problem.robot_radius)
+        return max(COARSEST_CELL_FRACTION * radius * scale, floor)
+
+    def enumerate(self, scale: float, floor: float) -> tuple[list[AxisGrid], GridBoxes | None]:
+        """The level's cells per axis and its boxes (None past ``max_grid_boxes``)."""
+        h = self.cell(scale, floor)
+        needs = _needs(self.sets, self.usable, self.sides, scale, floor, h)
+        grids = axis_grids(self.tunnel, h, self.ends.start, self.ends.start_walls, needs)
+        boxes = enumerate_boxes(
+            self.tunnel,
+            [self.sets[i] for i in self.usable],
+            grids,
+            float(self.problem.robot_radius),
+            self.problem.options.max_grid_boxes,
+        )
+        return grids, boxes
+
+    def search(
+        self, boxes: GridBoxes, grids: list[AxisGrid], floor: float
+    ) -> tuple[FibreSearch, Route | None]:
+        return _search_level(boxes, grids, self.ends.target, self.ends, floor)
 
 
 @dataclass
 class _Attempt:
     """One grid level's outcome: its widened gait (None if none) with its narrowest moved
-    segment, the boxes and search of the level, and its cell size."""
+    segment, the boxes and search of the level (None once dropped: ``scale`` and ``floor``
+    build them again), and its cell size."""
 
     path: BoxPath | None = None
     narrowest: float = 0.0
@@ -117,16 +164,34 @@ class _Attempt:
     search: FibreSearch | None = None
     h: float = 0.0
     stopped_by_size: bool = False
+    scale: float = 1.0
+    floor: float = 0.0
+
+    def without_level_data(self) -> _Attempt:
+        return dataclasses.replace(self, boxes=None, search=None)
+
+
+def _rebuilt(levels: _Levels, attempt: _Attempt, stats: Stats) -> _Attempt:
+    """``attempt`` with its level's boxes and search built again (the same as the first time:
+    enumeration and search are deterministic), for the output; its gait is kept as it was.
+    Counted in the cubes and search seconds, not as a new grid level."""
+    t0 = time.perf_counter()
+    grids, boxes = levels.enumerate(attempt.scale, attempt.floor)
+    stats.seconds["cubes"] += time.perf_counter() - t0
+    if boxes is None:
+        raise RuntimeError("a grid level enumerated before is refused when built again")
+    t0 = time.perf_counter()
+    search, route = levels.search(boxes, grids, attempt.floor)
+    stats.seconds["search"] += time.perf_counter() - t0
+    if attempt.path is not None and (route is None or route[0] != attempt.path.box.tolist()):
+        raise RuntimeError("a grid level built again found another route")
+    stats.detail["grid_level_rebuilt"] = True
+    return dataclasses.replace(attempt, boxes=boxes, search=search)
 
 
 def _refine(
-    tunnel: Tunnel,
-    sets: list[FeasibleSet],
-    usable: list[int],
-    sides: dict[int, np.ndarray],
+    levels: _Levels,
     floor: float,
-    problem: PlanInput,
-    ends: Endpoints,
     stats: Stats,
     history: list[dict[str, object]],
     report: ProgressCallback,
@@ -134,21 +199,15 @@ def _refine(
 ) -> _Attempt:
     """Refine the grid until a gait is found (then once more if affordable) or refining stops
     reaching new cells; return the best widened gait of this floor."""
-    radius = float(problem.robot_radius)
-    start, target = ends.start, ends.target
     best: _Attempt | None = None
     last = _Attempt()
     previous_reach = None
     scale = 1.0
     for _ in range(MAX_LEVELS):
-        h = max(COARSEST_CELL_FRACTION * radius * scale, floor)
+        h = levels.cell(scale, floor)
         report("cubes", min(0.95, len(history) / (2 * MAX_LEVELS)))
         t0 = time.perf_counter()
-        needs = _needs(sets, usable, sides, scale, floor, h)
-        grids = axis_grids(tunnel, h, start, ends.start_walls, needs)
-        boxes = enumerate_boxes(
-            tunnel, [sets[i] for i in usable], grids, radius, problem.options.max_grid_boxes
-        )
+        grids, boxes = levels.enumerate(scale, floor)
         stats.seconds["cubes"] += time.perf_counter() - t0
         if boxes is None:
             history.append({"cell": h, "floor": floor, "boxes": None, "exchanges": None})
@@ -156,18 +215,18 @@ def _refine(
             break
         report("search", min(0.95, len(history) / (2 * MAX_LEVELS)))
         t0 = time.perf_counter()
-        search, route = _search_level(boxes, grids, target, ends, floor)
+        search, route = levels.search(boxes, grids, floor)
         stats.seconds["search"] += time.perf_counter() - t0
         exchanges = len(route[1]) if route is not None else None
         history.append(
             {"cell": h, "floor": floor, "boxes": int(boxes.index.shape[0]), "exchanges": exchanges}
         )
-        last = _Attempt(None, 0.0, boxes, search, h)
+        last = _Attempt(None, 0.0, boxes, search, h, scale=scale, floor=floor)
         if route is not None:
             t0 = time.perf_counter()
-            path, narrowest = _widened(tunnel, boxes, grids, route, problem, ends, floor)
+            path, narrowest = _widened(levels, boxes, grids, route, floor)
             stats.seconds["widen"] += time.perf_counter() - t0
-            current = _Attempt(path, narrowest, boxes, search, h)
+            current = _Attempt(path, narrowest, boxes, search, h, scale=scale, floor=floor)
             if best is not None and best.path is not None and len(path.limb) >= len(best.path.limb):
                 break  # refining no longer shortens the gait
             best = current
@@ -181,19 +240,16 @@ def _refine(
             previous_reach = reach
             if h <= floor:
                 break
+        # The next level is enumerated without this one's arrays but those kept in best/last.
+        del boxes, search
         scale /= 2
     return best if best is not None else last
 
 
 def _widened(
-    tunnel: Tunnel,
-    boxes: GridBoxes,
-    grids: list[AxisGrid],
-    route: Route,
-    problem: PlanInput,
-    ends: Endpoints,
-    floor: float,
+    levels: _Levels, boxes: GridBoxes, grids: list[AxisGrid], route: Route, floor: float
 ) -> tuple[BoxPath, float]:
+    tunnel, problem, ends = levels.tunnel, levels.problem, levels.ends
     chain, limbs = route
     point = np.array([g.point_index for g in grids])
     path = BoxPath(
@@ -284,21 +340,28 @@ def _search_level(
     boxes: GridBoxes, grids: list[AxisGrid], target: np.ndarray, ends: Endpoints, min_width: float
 ) -> tuple[FibreSearch, Route | None]:
     point = np.array([g.point_index for g in grids])
-    is_start = np.all(boxes.index == point[None], axis=1)
+    unmoved = boxes.index == point[None]
+    is_start = unmoved.all(axis=1)
     if not is_start.any():
         return _empty_search(boxes), None
     start_box = int(np.flatnonzero(is_start)[0])
-    width = boxes.upper - boxes.lower
-    placeable = boxes.liftable & (boxes.index != point[None]) & (width >= min_width * (1 - 1e-9))
+    del is_start
+    # Column by column: (M, 3) float temporaries would cost 24 bytes a box each.
+    placeable = boxes.liftable & ~unmoved
     goal_ok = boxes.liftable & ends.target_liftable[None]
-    tol = 1e-9 * (1 + np.abs(target))
-    inside = (boxes.lower - tol <= target[None]) & (target[None] <= boxes.upper + tol)
-    unmoved = boxes.index == point[None]
+    inside = np.empty(boxes.liftable.shape, bool)
+    for a in range(3):
+        placeable[:, a] &= boxes.upper[:, a] - boxes.lower[:, a] >= min_width * (1 - 1e-9)
+        tol = 1e-9 * (1 + abs(target[a]))
+        inside[:, a] = (boxes.lower[:, a] - tol <= target[a]) & (
+            target[a] <= boxes.upper[:, a] + tol
+        )
     for a in range(3):
         others = [x for x in range(3) if x != a]
         goal_ok[:, a] &= inside[:, others].all(axis=1)
-        if abs(ends.start[a] - target[a]) <= tol[a]:
+        if abs(ends.start[a] - target[a]) <= 1e-9 * (1 + abs(target[a])):
             goal_ok[:, a] &= ~unmoved[:, a]  # "moving" a limb onto its own foothold
+    del inside, unmoved
     search = search_fibres(boxes, start_box, goal_ok, placeable)
     if search.goal_box < 0:
         return search, None
@@ -307,14 +370,16 @@ def _search_level(
 
 def _empty_search(boxes: GridBoxes) -> FibreSearch:
     m = boxes.index.shape[0]
-    none = np.full(m, -1, dtype=np.int64)
-    return FibreSearch(none, none.copy(), none.copy(), -1, -1, 0)
+    none = np.full(m, -1, dtype=BOX_DTYPE)
+    return FibreSearch(none, none.copy(), np.full(m, -1, dtype=np.int8), -1, -1, 0)
 
 
 def _as_boxes(boxes: GridBoxes) -> Boxes:
-    count = boxes.liftable.sum(axis=1)
-    orientation = np.where(count == 2, np.argmin(boxes.liftable, axis=1), -1)
-    none = np.full(boxes.index.shape[0], -1)
+    """The output's boxes; small integer dtypes (int8 orientation, int32 set index), since a
+    long tunnel's level has millions of boxes and they stay alive through certification."""
+    count = boxes.liftable.sum(axis=1, dtype=np.int8)
+    orientation = np.where(count == 2, np.argmin(boxes.liftable, axis=1), -1).astype(np.int8)
+    none = np.full(boxes.index.shape[0], -1, dtype=BOX_DTYPE)
     return Boxes(boxes.lower, boxes.upper, none, orientation, boxes.liftable, boxes.wall)
 
 
@@ -324,12 +389,12 @@ def _graph_record(boxes: Boxes, search: FibreSearch) -> GraphRecord:
     nodes = Boxes(
         boxes.lower,
         boxes.upper,
-        np.arange(len(boxes)),
+        np.arange(len(boxes), dtype=BOX_DTYPE),
         boxes.orientation,
         boxes.liftable,
         boxes.walls,
     )
-    reached = np.flatnonzero(search.depth >= 0)
+    reached = np.flatnonzero(search.depth >= 0).astype(BOX_DTYPE)
     child = reached[search.parent[reached] >= 0]
     edges = np.stack([search.parent[child], child], axis=1)
     return GraphRecord(nodes, edges, search.limb[child], implicit=True)

@@ -19,31 +19,36 @@ from .grid import GridBoxes
 # entries per box (or DENSE_KEYS_MIN in all); beyond, by sorting the keys.
 DENSE_KEYS_PER_BOX = 8
 DENSE_KEYS_MIN = 1 << 20
+# Box numbers, depths and fibre numbers are below M, so 32 bits hold them (a long tunnel's
+# levels have millions of boxes, each with these per-box arrays; int64 doubled their memory).
+BOX_DTYPE = np.int32
 
 
 @dataclass
 class FibreSearch:
-    depth: np.ndarray  # (M,) exchanges to reach each box, -1 if never
-    parent: np.ndarray  # (M,) the box it was reached from (-1 for the start)
-    limb: np.ndarray  # (M,) the limb moved to reach it
+    depth: np.ndarray  # (M,) int32 exchanges to reach each box, -1 if never
+    parent: np.ndarray  # (M,) int32 the box it was reached from (-1 for the start)
+    limb: np.ndarray  # (M,) int8 the limb moved to reach it
     goal_box: int  # the box T is entered from, -1 if T is unreachable
     goal_limb: int
     fibres: int
 
 
 def _fibre_ids(boxes: GridBoxes, axis: int, members: np.ndarray) -> np.ndarray:
+    """(M,) int32: the number of box m's fibre along ``axis`` (-1 where not a member)."""
     others = [x for x in range(3) if x != axis]
-    ids = np.full(boxes.index.shape[0], -1, dtype=np.int64)
+    ids = np.full(boxes.index.shape[0], -1, dtype=BOX_DTYPE)
     if members.any():
-        pair = boxes.index[members][:, others]
-        span = np.int64(boxes.index.max() + 1)
-        keys = pair[:, 0] * span + pair[:, 1]
+        span = np.int64(boxes.index.max()) + 1
+        keys = boxes.index[members, others[0]].astype(np.int64) * span
+        keys += boxes.index[members, others[1]]
         if span * span <= max(DENSE_KEYS_PER_BOX * keys.size, DENSE_KEYS_MIN):
             # The rank of each key among the distinct keys (what np.unique's inverse is),
             # from a table over all keys instead of a sort.
             present = np.zeros(int(span * span), bool)
             present[keys] = True
-            rank = np.cumsum(present) - 1
+            rank = np.cumsum(present, dtype=BOX_DTYPE)
+            rank -= 1
             ids[members] = rank[keys]
         else:
             _, inverse = np.unique(keys, return_inverse=True)
@@ -61,21 +66,22 @@ def search_fibres(
     may be placed into box m (liftable and a regular, wide enough cell). ``start_box`` may be
     several boxes (a search from a set, all at depth 0)."""
     m = boxes.index.shape[0]
-    depth = np.full(m, -1, dtype=np.int64)
-    parent = np.full(m, -1, dtype=np.int64)
-    limb = np.full(m, -1, dtype=np.int64)
+    depth = np.full(m, -1, dtype=BOX_DTYPE)
+    parent = np.full(m, -1, dtype=BOX_DTYPE)
+    limb = np.full(m, -1, dtype=np.int8)
     # A fibre holds the boxes sharing the other two cells; sources lift, members get placed.
     source_ids, member_order, member_start, activated = [], [], [], []
     for a in range(3):
         ids = _fibre_ids(boxes, a, boxes.liftable[:, a])
         source_ids.append(ids)
         n_fibres = int(ids.max()) + 1 if m else 0
-        members = np.flatnonzero(placeable[:, a] & (ids >= 0))
+        members = np.flatnonzero(placeable[:, a] & (ids >= 0)).astype(BOX_DTYPE)
         order = members[np.argsort(ids[members], kind="stable")]
+        del members
         member_order.append(order)
-        member_start.append(np.searchsorted(ids[order], np.arange(n_fibres + 1)))
+        member_start.append(np.searchsorted(ids[order], np.arange(n_fibres + 1)).astype(BOX_DTYPE))
         activated.append(np.zeros(n_fibres, bool))
-    frontier = np.unique(np.atleast_1d(np.asarray(start_box, dtype=np.int64)))
+    frontier = np.unique(np.atleast_1d(np.asarray(start_box, dtype=BOX_DTYPE)))
     depth[frontier] = 0
     d = 0
     while frontier.size:
@@ -106,7 +112,7 @@ def search_fibres(
             owner_of = src[first]
             activated[a][fibres] = True
             lo, hi = member_start[a][fibres], member_start[a][fibres + 1]
-            counts = hi - lo
+            counts = (hi - lo).astype(np.int64)
             total = int(counts.sum())
             if not total:
                 continue
@@ -123,7 +129,7 @@ def search_fibres(
             limb[members] = a
             reached.append(members)
         # In box order, as a scan of depth == d would give (the owners depend on the order).
-        frontier = np.sort(np.concatenate(reached)) if reached else np.empty(0, np.int64)
+        frontier = np.sort(np.concatenate(reached)) if reached else np.empty(0, BOX_DTYPE)
     return FibreSearch(depth, parent, limb, -1, -1, int(sum(x.sum() for x in activated)))
 
 
