@@ -161,6 +161,32 @@ def pair_margins(cell: CellConstraints, lower: np.ndarray, upper: np.ndarray) ->
     )
 
 
+def pair_margin_table(
+    cell: CellConstraints,
+    pair: int,
+    lower_l: np.ndarray,
+    upper_l: np.ndarray,
+    lower_m: np.ndarray,
+    upper_m: np.ndarray,
+) -> np.ndarray:
+    """pair_margins' value of one pair over every box made of a cell (lower_l/upper_l (P,)) of
+    its limb l and a cell ((Q,)) of its limb m, (l, m) = PAIR_LIMBS[pair] -> (P, Q).
+
+    A pair's rows have a zero coefficient on the excluded limb, so its value over a box depends
+    on the two cells only. The arithmetic is pair_margins' term for term (centre terms summed in
+    axis order, the excluded axis adding an exact 0, then the half-width terms, then the
+    constant; the maximum over rows is exact in any order), so each entry is the very float
+    pair_margins gives for any box with these two cells (tests/pcg/test_grid_tables.py)."""
+    l, m = PAIR_LIMBS[pair]
+    rows = cell.pairs[pair][:, :, None, None]  # (4, 4, 1, 1)
+    c_l, c_m, const = rows[:, l], rows[:, m], rows[:, 3]
+    centre_l, half_l = 0.5 * (lower_l + upper_l)[:, None], 0.5 * (upper_l - lower_l)[:, None]
+    centre_m, half_m = 0.5 * (lower_m + upper_m)[None, :], 0.5 * (upper_m - lower_m)[None, :]
+    worst = (c_l * centre_l + c_m * centre_m) + (half_l * np.abs(c_l) + half_m * np.abs(c_m))
+    worst += const
+    return np.maximum(np.maximum(worst[0], worst[1]), np.maximum(worst[2], worst[3]))
+
+
 def radius_squared(a2: np.ndarray, b2: np.ndarray, c2: np.ndarray) -> np.ndarray:
     """Squared smallest-enclosing-circle radius of a triangle from its squared sides."""
     longest = np.maximum(np.maximum(a2, b2), c2)
@@ -170,6 +196,15 @@ def radius_squared(a2: np.ndarray, b2: np.ndarray, c2: np.ndarray) -> np.ndarray
         circum = a2 * b2 * c2 / area16
     # Obtuse, right or degenerate: the longest side is a diameter.
     return np.where(2.0 * longest >= total, 0.25 * longest, circum)
+
+
+def limb_corner_points(
+    tunnel: Tunnel, wall: int, lower: np.ndarray, upper: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Planar x and y (N, 2) of the lower and upper end points of intervals on one wall."""
+    local = np.stack([lower, upper], axis=-1) - tunnel.offset[wall]
+    start, tangent = tunnel.start[wall], tunnel.tangent[wall]
+    return start[0] + local * tangent[0], start[1] + local * tangent[1]
 
 
 def _corner_distances(
@@ -194,7 +229,19 @@ def _corner_distances(
     return sq(0, 1), sq(0, 2), sq(1, 2)
 
 
-def _worst_radius_squared(d01: np.ndarray, d02: np.ndarray, d12: np.ndarray) -> np.ndarray:
+def corner_distance_table(
+    points_l: tuple[np.ndarray, np.ndarray], points_m: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """Squared distances (P, Q, 2, 2) between the end points (limb_corner_points) of P cells
+    of limb l and Q cells of limb m: entry [i, j] is _corner_distances' (2, 2) block of that
+    pair of limbs for any box with cells i and j, computed with the same operations."""
+    (xl, yl), (xm, ym) = points_l, points_m
+    dx = xl[:, None, :, None] - xm[None, :, None, :]
+    dy = yl[:, None, :, None] - ym[None, :, None, :]
+    return dx * dx + dy * dy
+
+
+def worst_radius_squared(d01: np.ndarray, d02: np.ndarray, d12: np.ndarray) -> np.ndarray:
     worst = np.zeros(d01.shape[0])
     for i in (0, 1):
         for j in (0, 1):
@@ -212,7 +259,7 @@ def box_reach_radius(
     Reachability of a box is convex in s, so its corners decide it. Each limb has two corner
     points per box; the radius needs only the squared distances between them.
     """
-    return np.sqrt(_worst_radius_squared(*_corner_distances(tunnel, walls, lower, upper)))
+    return np.sqrt(worst_radius_squared(*_corner_distances(tunnel, walls, lower, upper)))
 
 
 def boxes_within_reach(
@@ -231,13 +278,33 @@ def boxes_within_reach(
         for i in (0, 1):
             for j in (0, 1):
                 np.maximum(longest, d[:, i, j], out=longest)
-    limit2 = limit * limit
-    ok = longest <= 3.0 * limit2 * (1 - 1e-12)
-    open_ = ~ok & (longest <= 4.0 * limit2 * (1 + 1e-12))
+    bound = reach_bound(longest, limit)
+    ok = bound == REACH_SURE
+    open_ = bound == REACH_OPEN
     if open_.any():
-        exact = np.sqrt(_worst_radius_squared(d01[open_], d02[open_], d12[open_])) <= limit
+        exact = np.sqrt(worst_radius_squared(d01[open_], d02[open_], d12[open_])) <= limit
         ok[open_] = exact
     return ok
+
+
+# What a box's longest corner distance d says of its reach (reach_bound).
+REACH_SURE, REACH_OPEN, REACH_NEVER = 0, 1, 2
+
+
+def reach_bound(longest2: np.ndarray, limit: float) -> np.ndarray:
+    """(N,) uint8 from squared longest corner distances: REACH_SURE where every corner
+    triangle's enclosing radius is <= limit (it is at most d / sqrt(3)), REACH_NEVER where some
+    is > limit (the longest side's triangle has radius >= d / 2), REACH_OPEN between. The
+    bounds keep a relative 1e-12 of slack so rounding never decides a box the exact radius
+    would decide otherwise.
+
+    d is a maximum over the pairs of limbs, so the bound of a box is the largest of its pairs'
+    bounds (what the grid's pair tables use)."""
+    limit2 = limit * limit
+    bound = np.full(np.shape(longest2), REACH_OPEN, np.uint8)
+    bound[longest2 <= 3.0 * limit2 * (1 - 1e-12)] = REACH_SURE
+    bound[longest2 > 4.0 * limit2 * (1 + 1e-12)] = REACH_NEVER
+    return bound
 
 
 def box_liftable(

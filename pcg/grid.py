@@ -15,7 +15,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from .cells import FeasibleSet
-from .constraints import EQUILIBRIUM_MARGIN, REACH_MARGIN, boxes_within_reach, pair_margins
+from .constraints import (
+    EQUILIBRIUM_MARGIN,
+    PAIR_LIMBS,
+    REACH_MARGIN,
+    REACH_NEVER,
+    REACH_OPEN,
+    CellConstraints,
+    box_reach_radius,
+    corner_distance_table,
+    limb_corner_points,
+    pair_margin_table,
+    reach_bound,
+)
 from .tunnel import Tunnel
 
 
@@ -35,7 +47,11 @@ class AxisGrid:
 
 @dataclass
 class GridBoxes:
-    """Feasible grid boxes: cell indices (M, 3), intervals (M, 3) and liftable limbs (M, 3)."""
+    """Feasible grid boxes: cell indices (M, 3), intervals (M, 3) and liftable limbs (M, 3).
+
+    enumerate_boxes gives int32 index and wall (the cover's boxes, pcg/outer.py, int64): keys
+    made from them must be computed in int64 (cast the first operand, or use an np.int64 base).
+    """
 
     index: np.ndarray
     lower: np.ndarray
@@ -96,36 +112,129 @@ def axis_grids(
     ]
 
 
-def _cells_on_wall(grid: AxisGrid, wall: int) -> np.ndarray:
-    return np.flatnonzero(grid.wall == wall)
+def _cells_by_wall(grid: AxisGrid) -> dict[int, np.ndarray]:
+    """Each wall's cells (ascending indices) of one axis."""
+    order = np.argsort(grid.wall, kind="stable")
+    walls, first = np.unique(grid.wall[order], return_index=True)
+    return dict(zip(walls.tolist(), np.split(order, first[1:]), strict=True))
 
 
-def _pair_table(
-    fset: FeasibleSet,
-    pair: int,
-    limb_l: int,
-    limb_m: int,
-    cl: np.ndarray,
-    cm: np.ndarray,
-    grids: list[AxisGrid],
+def _member_table(
+    rows: np.ndarray,
+    c_l: int,
+    c_m: int,
+    ends_l: tuple[np.ndarray, np.ndarray],
+    ends_m: tuple[np.ndarray, np.ndarray],
     margin: float,
 ) -> np.ndarray:
-    """(len(cl), len(cm)) bool: pair (by excluded limb) holds over each 2-D cell product."""
-    rows = fset.cell.pairs[pair]  # (4, 4) over the 3 axes
-    gl, gm = grids[limb_l], grids[limb_m]
-    l_lo, l_hi = gl.lower[cl][:, None], gl.upper[cl][:, None]
-    m_lo, m_hi = gm.lower[cm][None, :], gm.upper[cm][None, :]
-    ok = np.ones((cl.size, cm.size), bool)
+    """(P, Q) bool: a pair's rows (columns c_l, c_m of its limbs) hold with ``margin`` at every
+    corner of each product of a cell of limb l (lower, upper (P,)) and one of limb m (Q,):
+    the feasible sets' own test of their two pairs."""
+    (l_lo, l_hi), (m_lo, m_hi) = ends_l, ends_m
+    ok = np.ones((l_lo.size, m_lo.size), bool)
     for r in rows:
-        cl_, cm_ = r[limb_l], r[limb_m]
-        worst = np.maximum(cl_ * l_lo, cl_ * l_hi) + np.maximum(cm_ * m_lo, cm_ * m_hi) + r[3]
-        ok &= worst < -margin
+        # max(c lo, c hi) is one of the two products: by the sign of c, as rounding is monotone.
+        term_l = r[c_l] * (l_hi if r[c_l] > 0 else l_lo)
+        term_m = r[c_m] * (m_hi if r[c_m] > 0 else m_lo)
+        ok &= (term_l[:, None] + term_m[None, :]) + r[3] < -margin
     return ok
 
 
-# A wall triple's boxes are collected in a dense boolean table over its cells' index ranges
-# when the table stays below this many entries (else as index lists, de-duplicated by sorting).
+def _rows_cols(table: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """table[np.ix_(rows, cols)] for sorted positions, a view where they are ranges (as a
+    set's cells along a wall are, but for a start foothold)."""
+
+    def span(q: np.ndarray) -> slice | np.ndarray:
+        return slice(int(q[0]), int(q[-1]) + 1) if int(q[-1]) - int(q[0]) + 1 == q.size else q
+
+    r, c = span(rows), span(cols)
+    if isinstance(r, slice) or isinstance(c, slice):
+        return table[r][:, c] if isinstance(r, slice) else table[:, c][r]
+    return table[np.ix_(r, c)]
+
+
+# A wall triple's boxes are collected in a dense boolean table over its cells when the table
+# stays below this many entries (else as index lists, de-duplicated by sorting).
 DENSE_TABLE_LIMIT = 20_000_000
+
+# Bits of a pair code (_PairCodes): bit p = pair p braced over the box by pair_margins' test
+# (limb p liftable, reach permitting); REACH_BITS[bound] = what the corner distances of the
+# pair's two limbs say of reach (a box's codes OR-ed give the bound of its longest distance);
+# MEMBER_BIT = the pair holds by the feasible sets' own test (_member_table).
+REACH_BITS = np.zeros(3, np.uint8)  # REACH_SURE: no bit
+REACH_BITS[REACH_OPEN], REACH_BITS[REACH_NEVER] = 8, 16
+MEMBER_BIT = 32
+_CODES = np.arange(64) % 32
+CODE_LIFTABLE = (_CODES[:, None] >> np.arange(3)[None, :] & 1).astype(bool)  # (64, 3)
+_TWO_BRACED = CODE_LIFTABLE.sum(axis=1) >= 2
+CODE_KEPT = _TWO_BRACED & (_CODES < 8)  # reach for sure, two pairs braced
+CODE_EXACT = _TWO_BRACED & (_CODES >= 8) & (_CODES < 16)  # reach open, two pairs braced
+# Pair code tables kept during one enumeration, at most this many entries (bytes) in all.
+PAIR_CODE_CACHE_LIMIT = 50_000_000
+
+
+class _PairCodes:
+    """Code tables of one enumeration's pairs: for limbs (l, m) (l < m) on walls (w_l, w_m),
+    the code of every cell of wall w_l on axis l with every cell of wall w_m on axis m, in the
+    order of _cells_by_wall. Wall triples (and their sets) sharing a wall pair share its table."""
+
+    def __init__(
+        self,
+        tunnel: Tunnel,
+        grids: list[AxisGrid],
+        by_wall: list[dict[int, np.ndarray]],
+        radius: float,
+        margin: float,
+    ) -> None:
+        self.tunnel, self.grids, self.by_wall = tunnel, grids, by_wall
+        self.limit, self.margin = radius * (1 - REACH_MARGIN), margin
+        self.tables: dict[tuple[int, int, int, int, bytes], np.ndarray] = {}
+        self.entries = 0
+
+    def table(self, cell: CellConstraints, pair: int) -> np.ndarray:
+        l, m = PAIR_LIMBS[pair]
+        w_l, w_m = cell.walls[l], cell.walls[m]
+        rows = cell.pairs[pair]
+        key = (l, m, w_l, w_m, rows.tobytes())
+        table = self.tables.get(key)
+        if table is None:
+            ends_l, ends_m = self._ends(l, w_l), self._ends(m, w_m)
+            braced = pair_margin_table(cell, pair, *ends_l, *ends_m) < -self.margin
+            member = _member_table(rows, l, m, ends_l, ends_m, self.margin)
+            d = corner_distance_table(
+                limb_corner_points(self.tunnel, w_l, *ends_l),
+                limb_corner_points(self.tunnel, w_m, *ends_m),
+            )
+            longest = np.maximum(
+                np.maximum(d[..., 0, 0], d[..., 0, 1]), np.maximum(d[..., 1, 0], d[..., 1, 1])
+            )
+            bound = reach_bound(longest, self.limit)
+            table = (braced.astype(np.uint8) << pair) | REACH_BITS[bound]
+            table |= member.astype(np.uint8) * np.uint8(MEMBER_BIT)
+            if self.entries + table.size > PAIR_CODE_CACHE_LIMIT:
+                self.tables.clear()
+                self.entries = 0
+            self.tables[key] = table
+            self.entries += table.size
+        return table
+
+    def member(self, cell: CellConstraints, limbs: tuple[int, int], pos: list[np.ndarray]):
+        """(len(pos[i]), len(pos[j])) bool: the pair of ``limbs`` (i, j) holds by the sets'
+        test over the cells at positions pos[i], pos[j] of their walls."""
+        i, j = limbs
+        l, m = min(i, j), max(i, j)
+        table = _rows_cols(self.table(cell, PAIR_LIMBS.index((l, m))), pos[l], pos[m])
+        ok = (table & MEMBER_BIT).astype(bool)
+        return ok if i < j else ok.T
+
+    def _ends(self, axis: int, wall: int) -> tuple[np.ndarray, np.ndarray]:
+        cells = self.by_wall[axis][wall]
+        return self.grids[axis].lower[cells], self.grids[axis].upper[cells]
+
+
+# One feasible set of a wall triple: the set, its candidate cells per limb, their positions
+# among their wall's cells, and the tables of its two pairs (limbs o, a and o, b) over them.
+Member = tuple[FeasibleSet, list[np.ndarray], list[np.ndarray], np.ndarray, np.ndarray]
 
 
 def enumerate_boxes(
@@ -134,100 +243,137 @@ def enumerate_boxes(
     """All grid boxes lying in some gait-feasible set; None when more than ``max_boxes``.
 
     Boxes come grouped by wall triple (in the order the sets first name it), each group in
-    lexicographic order of its cell indices."""
+    lexicographic order of its cell indices. A box is kept when it lets at least two limbs be
+    lifted; which ones is decided by _group_boxes exactly as box_liftable decides it."""
     margin = EQUILIBRIUM_MARGIN * radius
-    groups: dict[tuple[int, int, int], list[tuple[FeasibleSet, list[np.ndarray], np.ndarray]]] = {}
+    by_wall = [_cells_by_wall(g) for g in grids]
+    codes = _PairCodes(tunnel, grids, by_wall, radius, margin)
+    groups: dict[tuple[int, int, int], list[Member]] = {}
     total = 0
     for fset in sets:
         o = fset.orientation
         a, b = fset.liftable
         walls = fset.cell.walls
-        cand = [_cells_on_wall(grids[x], walls[x]) for x in range(3)]
-        cand = [
-            c[
-                (grids[x].upper[c] >= fset.lower[x] - 1e-9)
-                & (grids[x].lower[c] <= fset.upper[x] + 1e-9)
-            ]
-            for x, c in enumerate(cand)
-        ]
-        if any(c.size == 0 for c in cand):
+        if any(walls[x] not in by_wall[x] for x in range(3)):
             continue
-        pair_a = _pair_table(fset, b, o, a, cand[o], cand[a], grids, margin)  # limbs o, a
-        pair_b = _pair_table(fset, a, o, b, cand[o], cand[b], grids, margin)  # limbs o, b
-        # (cand[o], cand[a], cand[b]) table, axes put back in limb order 0, 1, 2.
-        inside = np.transpose(pair_a[:, :, None] & pair_b[:, None, :], np.argsort([o, a, b]))
-        count = int(np.count_nonzero(inside))
+        pos = []
+        for x in range(3):
+            c = by_wall[x][walls[x]]
+            overlap = (grids[x].upper[c] >= fset.lower[x] - 1e-9) & (
+                grids[x].lower[c] <= fset.upper[x] + 1e-9
+            )
+            pos.append(np.flatnonzero(overlap))
+        if any(q.size == 0 for q in pos):
+            continue
+        pair_a = codes.member(fset.cell, (o, a), pos)  # pair b: limbs o, a
+        pair_b = codes.member(fset.cell, (o, b), pos)  # pair a: limbs o, b
+        # Boxes of the set: a cell of limb o with a cell of limb a and one of limb b that both
+        # pair with it.
+        count = int(pair_a.sum(axis=1) @ pair_b.sum(axis=1))
         if not count:
             continue
         total += count
         if total > 4 * max_boxes:
             return None
-        groups.setdefault(walls, []).append((fset, cand, inside))
-    index_parts, lo_parts, hi_parts, lift_parts, wall_parts = [], [], [], [], []
+        cand = [by_wall[x][walls[x]][pos[x]] for x in range(3)]
+        groups.setdefault(walls, []).append((fset, cand, pos, pair_a, pair_b))
+    index_parts, lift_parts = [], []
     kept = 0
-    for walls, members in groups.items():
-        idx = _group_indices(members)
-        lo = np.stack([grids[x].lower[idx[:, x]] for x in range(3)], axis=1)
-        hi = np.stack([grids[x].upper[idx[:, x]] for x in range(3)], axis=1)
-        cell = members[0][0].cell
-        lift = _liftable(tunnel, cell, radius, lo, hi, margin)
-        keep = lift.sum(axis=1) >= 2
-        kept += int(keep.sum())
+    for members in groups.values():
+        part = _group_boxes(tunnel, grids, codes, members, radius)
+        kept += part[0].shape[0]
         if kept > max_boxes:
             return None
-        index_parts.append(idx[keep])
-        lo_parts.append(lo[keep])
-        hi_parts.append(hi[keep])
-        lift_parts.append(lift[keep])
-        wall_parts.append(np.tile(np.array(walls), (int(keep.sum()), 1)))
-    if not index_parts:
-        empty = np.empty((0, 3))
-        return GridBoxes(
-            empty.astype(np.int64), empty, empty, empty.astype(bool), empty.astype(int)
-        )
-    return GridBoxes(
-        np.concatenate(index_parts),
-        np.concatenate(lo_parts),
-        np.concatenate(hi_parts),
-        np.concatenate(lift_parts),
-        np.concatenate(wall_parts),
-    )
+        index_parts.append(part[0])
+        lift_parts.append(part[1])
+    del codes
+    index = np.concatenate(index_parts) if index_parts else np.empty((0, 3), np.int32)
+    wall = np.empty(index.shape, np.int32)
+    end = 0
+    for walls, rows in zip(groups, index_parts, strict=True):
+        wall[end : end + rows.shape[0]] = walls
+        end += rows.shape[0]
+    del index_parts, groups
+    liftable = np.concatenate(lift_parts) if lift_parts else np.empty((0, 3), bool)
+    del lift_parts
+    lower = np.empty(index.shape)
+    upper = np.empty(index.shape)
+    for x in range(3):
+        lower[:, x] = grids[x].lower[index[:, x]]
+        upper[:, x] = grids[x].upper[index[:, x]]
+    return GridBoxes(index, lower, upper, liftable, wall)
 
 
-def _group_indices(
-    members: list[tuple[FeasibleSet, list[np.ndarray], np.ndarray]],
-) -> np.ndarray:
-    """Distinct cell indices (K, 3), sorted lexicographically, of the boxes of one wall triple's
-    sets (each set: its candidate cells per limb and its table over them)."""
-    first = [np.min([m[1][x][0] for m in members]) for x in range(3)]
-    last = [np.max([m[1][x][-1] for m in members]) for x in range(3)]
-    shape = tuple(int(last[x] - first[x] + 1) for x in range(3))
-    if len(members) > 1 and int(np.prod(shape)) > DENSE_TABLE_LIMIT:
-        parts = []
-        for _, cand, inside in members:
-            i0, i1, i2 = np.nonzero(inside)
-            parts.append(np.stack([cand[0][i0], cand[1][i1], cand[2][i2]], axis=1))
-        idx = np.concatenate(parts)
-        base = np.int64(max(last) + 1)
-        keys = (idx[:, 0] * base + idx[:, 1]) * base + idx[:, 2]
-        _, unique = np.unique(keys, return_index=True)
-        return idx[unique]
+def _inside(member: Member) -> np.ndarray:
+    """The set's table over its candidate cells, axes in limb order 0, 1, 2."""
+    fset, _, _, pair_a, pair_b = member
+    o, (a, b) = fset.orientation, fset.liftable
+    return np.transpose(pair_a[:, :, None] & pair_b[:, None, :], np.argsort([o, a, b]))
+
+
+def _group_cells(members: list[Member]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The sorted cells per limb that some set of one wall triple may use, and their positions
+    among their wall's cells."""
     if len(members) == 1:
-        _, cand, inside = members[0]
-        i0, i1, i2 = np.nonzero(inside)
-        return np.stack([cand[0][i0], cand[1][i1], cand[2][i2]], axis=1).astype(np.int64)
-    table = np.zeros(shape, bool)
-    for _, cand, inside in members:
-        table[np.ix_(cand[0] - first[0], cand[1] - first[1], cand[2] - first[2])] |= inside
-    i0, i1, i2 = np.nonzero(table)
-    return np.stack([i0 + first[0], i1 + first[1], i2 + first[2]], axis=1).astype(np.int64)
+        return members[0][1], members[0][2]
+    pos = [np.unique(np.concatenate([m[2][x] for m in members])) for x in range(3)]
+    cells = [np.unique(np.concatenate([m[1][x] for m in members])) for x in range(3)]
+    return cells, pos
 
 
-def _liftable(tunnel, cell, radius, lo, hi, margin, chunk: int = 200_000) -> np.ndarray:
-    out = np.empty((lo.shape[0], 3), bool)
-    for c0 in range(0, lo.shape[0], chunk):
-        sl = slice(c0, c0 + chunk)
-        pairs = pair_margins(cell, lo[sl], hi[sl]) < -margin
-        reach = boxes_within_reach(tunnel, cell.walls, lo[sl], hi[sl], radius * (1 - REACH_MARGIN))
-        out[sl] = pairs & reach[:, None]
-    return out
+def _group_local_indices(members: list[Member], cells: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+    """Positions in ``cells`` (3 arrays of K) of the distinct boxes of one wall triple's sets,
+    in lexicographic order (of positions, so of cell indices too)."""
+    if len(members) == 1:
+        return tuple(np.nonzero(_inside(members[0])))
+    shape = tuple(c.size for c in cells)
+    positions = [[np.searchsorted(cells[x], m[1][x]) for x in range(3)] for m in members]
+    if int(np.prod(shape)) <= DENSE_TABLE_LIMIT:
+        table = np.zeros(shape, bool)
+        for pos, member in zip(positions, members, strict=True):
+            table[np.ix_(*pos)] |= _inside(member)
+        return tuple(np.nonzero(table))
+    parts = []
+    for pos, member in zip(positions, members, strict=True):
+        i0, i1, i2 = np.nonzero(_inside(member))
+        parts.append((pos[0][i0] * np.int64(shape[1]) + pos[1][i1]) * shape[2] + pos[2][i2])
+    keys = np.unique(np.concatenate(parts))
+    return keys // (shape[1] * shape[2]), keys // shape[2] % shape[1], keys % shape[2]
+
+
+def _group_boxes(
+    tunnel: Tunnel,
+    grids: list[AxisGrid],
+    codes: _PairCodes,
+    members: list[Member],
+    radius: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cell indices (K, 3) int32 and liftable limbs (K, 3) of one wall triple's boxes that let
+    two limbs be lifted.
+
+    A box's liftable limbs are box_liftable(tunnel, cell, radius, lower, upper), decided float
+    for float from tables over pairs of cells instead of per-box arithmetic: pair p's margin
+    over a box depends only on the cells of its two limbs (pair_margin_table gives
+    pair_margins' very value), and so do the squared distances between those two limbs' corner
+    points (corner_distance_table). boxes_within_reach's shortcut looks at the longest of the
+    box's 12 corner distances, the largest of its three pairs' longest, so its outcome is the
+    worst of the pairs' reach_bound; the boxes it leaves open get box_reach_radius, as there.
+    A box dropped anyway (fewer than two pairs braced) needs no exact radius."""
+    cell = members[0][0].cell
+    cells, on_wall = _group_cells(members)
+    local = _group_local_indices(members, cells)
+    code = np.zeros(local[0].size, np.uint8)
+    for p, (l, m) in enumerate(PAIR_LIMBS):
+        table = _rows_cols(codes.table(cell, p), on_wall[l], on_wall[m])
+        code |= table[local[l], local[m]]
+    keep = CODE_KEPT[code]
+    exact = np.flatnonzero(CODE_EXACT[code])
+    if exact.size:
+        chosen = [cells[x][local[x][exact]] for x in range(3)]
+        lo = np.stack([grids[x].lower[chosen[x]] for x in range(3)], axis=1)
+        hi = np.stack([grids[x].upper[chosen[x]] for x in range(3)], axis=1)
+        keep[exact] = box_reach_radius(tunnel, cell.walls, lo, hi) <= radius * (1 - REACH_MARGIN)
+    index = np.empty((int(np.count_nonzero(keep)), 3), np.int32)
+    for x in range(3):
+        index[:, x] = cells[x][local[x][keep]]
+    return index, CODE_LIFTABLE[code[keep]]
