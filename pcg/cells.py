@@ -10,6 +10,7 @@ only the sorted triple is examined and its sets are permuted into the other cell
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -17,7 +18,7 @@ import numpy as np
 # output switched off before any other call prints nothing (stdout may carry a plan).
 from highspy._core import HighsModelStatus, _Highs
 
-from .constraints import EQUILIBRIUM_MARGIN, CellConstraints
+from .constraints import EQUILIBRIUM_MARGIN, PAIR_LIMBS, CellConstraints
 from .tunnel import Tunnel, segment_distances
 
 _OCTAGON = np.array([[np.cos(a), np.sin(a)] for a in np.arange(8) * np.pi / 4])
@@ -84,9 +85,9 @@ def _polygon_bounds(
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Bounding box of {x in R^2 : rows[:, :2] x + rows[:, 2] <= -margin, lower <= x <= upper}
     by vertex enumeration (a handful of half-planes), or None when it is empty."""
-    a = np.concatenate([rows[:, :2], np.eye(2), -np.eye(2)])
+    a = np.concatenate([rows[:, :2], _BOX_ROWS])
     b = np.concatenate([-rows[:, 2] - margin, upper, -lower])
-    i, j = np.triu_indices(a.shape[0], 1)
+    i, j = _line_pairs(a.shape[0])
     det = a[i, 0] * a[j, 1] - a[i, 1] * a[j, 0]
     ok = np.abs(det) > 1e-12
     i, j, det = i[ok], j[ok], det[ok]
@@ -99,20 +100,46 @@ def _polygon_bounds(
     return pts[inside].min(axis=0), pts[inside].max(axis=0)
 
 
+_BOX_ROWS = np.concatenate([np.eye(2), -np.eye(2)])  # x <= upper, -x <= -lower
+
+
+@lru_cache(maxsize=8)
+def _line_pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair i < j of n lines (np.triu_indices(n, 1)), built once per n."""
+    return np.triu_indices(n, 1)
+
+
 def set_bounds(
-    tunnel: Tunnel, cell: CellConstraints, orientation: int, radius: float
+    tunnel: Tunnel,
+    cell: CellConstraints,
+    orientation: int,
+    radius: float,
+    memo: dict[tuple[int, int, bool], tuple[np.ndarray, np.ndarray] | None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """A bounding box of the set, or None when the set is empty: a friction polygon is empty,
     their ranges of the shared limb miss each other, or the LPs with an octagon around the
-    reach disc are infeasible. The cheap polygon test runs first."""
+    reach disc are infeasible. The cheap polygon test runs first.
+
+    ``memo`` (a dict kept by the caller for one tunnel, mu and radius) saves the first pair's
+    polygon, which many cells share: it depends only on that pair's two walls, which of them
+    holds the unliftable limb (its rows come from cell_constraints' memo of the wall pair), and
+    those walls' whole lengths (the bounds before any tightening), so a saved result is the
+    very arrays the computation gives."""
     if not all(cell.pair_possible(p) for p in range(3) if p != orientation):
         return None
     margin = EQUILIBRIUM_MARGIN * radius
     lower, upper = cell.lower.astype(float).copy(), cell.upper.astype(float).copy()
-    for pair in (p for p in range(3) if p != orientation):
+    for index, pair in enumerate(p for p in range(3) if p != orientation):
         limbs = [orientation, 3 - pair - orientation]  # the pair's two limbs
         rows = cell.pairs[pair][:, limbs + [3]]
-        box = _polygon_bounds(rows, lower[limbs], upper[limbs], margin)
+        if index == 0 and memo is not None:
+            l, m = PAIR_LIMBS[pair]
+            key = (cell.walls[l], cell.walls[m], orientation == l)
+            if key not in memo:
+                memo[key] = _polygon_bounds(rows, lower[limbs], upper[limbs], margin)
+            box = memo[key]
+        else:
+            box = _polygon_bounds(rows, lower[limbs], upper[limbs], margin)
         if box is None:
             return None
         lower[limbs] = np.maximum(lower[limbs], box[0])

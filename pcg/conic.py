@@ -89,6 +89,15 @@ class CscMatrix:
         np.cumsum(np.bincount(col[starts], minlength=n), out=indptr[1:])
         return cls((m, n), summed, row[starts], indptr)
 
+    @classmethod
+    def from_dense(cls, a: np.ndarray) -> CscMatrix:
+        """The nonzero entries of a dense (m, n) array (``from_rows(SparseRows.dense(a))``
+        without the sort: a.T's nonzeros come in column, then row order)."""
+        col, row = np.nonzero(a.T)
+        indptr = np.zeros(a.shape[1] + 1, np.int64)
+        np.cumsum(np.bincount(col, minlength=a.shape[1]), out=indptr[1:])
+        return cls(a.shape, a.T[col, row], row.astype(np.int64), indptr)
+
 
 @dataclass
 class ConicRows:
@@ -143,6 +152,19 @@ def solve(
     """Minimise q.x over the program. Returns (x, inaccurate): x None when Clarabel reports no
     (almost) solved status; ``inaccurate`` for its "almost solved" (cvxpy's
     OPTIMAL_INACCURATE, which callers accept and certify)."""
+    a = CscMatrix.from_rows(stack_rows(program.n, program.rows))
+    return solve_matrix(q, a, np.concatenate(program.rhs), program.cones, max_iter)
+
+
+def solve_matrix(
+    q: np.ndarray,
+    a: CscMatrix,
+    b: np.ndarray,
+    cones: list[tuple[str, int, float]],
+    max_iter: int | None = None,
+) -> tuple[np.ndarray | None, bool]:
+    """``solve`` of a program given as its matrix: A x + s = b, s in ``cones`` (ConicRows'
+    cone list: kind, rows, power cone exponent)."""
     import clarabel  # type: ignore[import-untyped]
 
     kinds = {
@@ -151,16 +173,16 @@ def solve(
         "pow": lambda _, alpha: clarabel.PowerConeT(alpha),
         "exp": lambda _, __: clarabel.ExponentialConeT(),
     }
-    cones = [kinds[kind](size, alpha) for kind, size, alpha in program.cones]
-    a = CscMatrix.from_rows(stack_rows(program.n, program.rows))
-    b = np.concatenate(program.rhs)
+    clarabel_cones = [kinds[kind](size, alpha) for kind, size, alpha in cones]
+    n = a.shape[1]
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     if max_iter is not None:
         settings.max_iter = max_iter
-    p = CscMatrix.from_rows(SparseRows.of((program.n, program.n), [], [], []))
+    p = CscMatrix((n, n), np.zeros(0), np.zeros(0, np.int64), np.zeros(n + 1, np.int64))
     try:
-        result = clarabel.DefaultSolver(p, np.asarray(q, float), a, b, cones, settings).solve()
+        solver = clarabel.DefaultSolver(p, np.asarray(q, float), a, b, clarabel_cones, settings)
+        result = solver.solve()
     except Exception as exc:
         raise SolverFailure(f"Clarabel failed: {exc}") from None
     status = str(result.status)

@@ -183,37 +183,76 @@ def _solve_compiled(
 
 
 def _largest_cube(data: _ProgramData, max_iter: int | None) -> tuple[np.ndarray, np.ndarray] | None:
-    """cube_program(1) as Clarabel rows: variables c (3), h (3), a disc centre (2) per corner,
-    and u <= sqrt(h0 h1), t <= u^(2/3) h2^(1/3) = geo_mean(h) (two power cones); maximise t.
-    Returns (c, h) each (1, 3), None if the solver failed."""
-    n = 6 + 16 + 2
-    c, h, z, u, t = np.arange(3), 3 + np.arange(3), 6, 22, 23
-    program = conic.ConicRows(n)
-    eye = np.eye(n)
-    program.at_most(-eye[c] + 0.5 * eye[h], np.zeros(3))  # c - h/2 >= 0
-    program.at_most(eye[c] + 0.5 * eye[h], data.ub)  # c + h/2 <= ub
-    rows = np.zeros((8, n))
-    rows[:, c], rows[:, h] = data.A, 0.5 * np.abs(data.A)
-    program.at_most(rows, data.b - PROGRAM_MARGIN)
-    program.at_most(-eye[h], np.zeros(3))  # h >= 0
-    for k, signs in enumerate(CORNER_SIGNS):
-        zk = z + 2 * k + np.arange(2)
-        for limb in range(3):
-            # ||base + (c + sign h / 2) tan - z|| <= 1 - margin
-            a = np.zeros((3, n))
-            a[1:, c[limb]] = -data.tan[limb]
-            a[1:, h[limb]] = -0.5 * signs[limb] * data.tan[limb]
-            a[1:, zk] = np.eye(2)
-            program.second_order(a, np.concatenate([[1.0 - PROGRAM_MARGIN], data.base[limb]]), 3)
-    program.power(-eye[[h[0], h[1], u]], np.zeros(3), 0.5)
-    program.power(-eye[[u, h[2], t]], np.zeros(3), 2.0 / 3.0)
+    """cube_program(1) as Clarabel rows (_cube_rows): variables c (3), h (3), a disc centre (2)
+    per corner, and u <= sqrt(h0 h1), t <= u^(2/3) h2^(1/3) = geo_mean(h) (two power cones);
+    maximise t. Returns (c, h) each (1, 3), None if the solver failed."""
+    a, b = _cube_rows(data)
     try:
-        x, _ = conic.solve(-eye[t], program, max_iter)
+        x, _ = conic.solve_matrix(
+            _CUBE_OBJECTIVE, conic.CscMatrix.from_dense(a), b, _CUBE_CONES, max_iter
+        )
     except SolverFailure:
         return None  # counted as a failed set, as cvxpy's SolverError is
     if x is None:
         return None
-    return x[c][None], x[h][None]
+    return x[_C][None], x[_H][None]
+
+
+# cube_program(1)'s layout: variables c, h, 8 disc centres z, u, t; 17 linear rows (c - h/2 >= 0,
+# c + h/2 <= ub, the 8 friction rows, h >= 0), then a second-order cone of 3 rows per corner
+# and limb, then the two power cones.
+_N = 6 + 16 + 2
+_C, _H, _Z, _U, _T = np.arange(3), 3 + np.arange(3), 6, 22, 23
+_LINEAR, _SOC = 17, 3 * 8 * 3
+_CUBE_CONES = (
+    [("nonneg", _LINEAR, 0.0)]
+    + [("soc", 3, 0.0)] * 24
+    + [
+        ("pow", 3, 0.5),
+        ("pow", 3, 2.0 / 3.0),
+    ]
+)
+_CUBE_OBJECTIVE = -np.eye(_N)[_T]
+# Cone block q = 3 corner + limb starts at row _LINEAR + 3 q: (1 - margin, base - point + z).
+_CORNER, _LIMB = np.divmod(np.arange(24), 3)
+_SOC_ROW = _LINEAR + 3 * np.arange(24)
+
+
+def _cube_template() -> tuple[np.ndarray, np.ndarray]:
+    """The rows and right side of cube_program(1) that do not depend on the set."""
+    eye = np.eye(_N)
+    a = np.zeros((_LINEAR + _SOC + 6, _N))
+    b = np.zeros(a.shape[0])
+    a[0:3] = -eye[_C] + 0.5 * eye[_H]  # c - h/2 >= 0
+    a[3:6] = eye[_C] + 0.5 * eye[_H]  # c + h/2 <= ub
+    a[14:17] = -eye[_H]  # h >= 0
+    for axis in range(2):
+        a[_SOC_ROW + 1 + axis, _Z + 2 * _CORNER + axis] = 1.0
+    b[_SOC_ROW] = 1.0 - PROGRAM_MARGIN
+    power = _LINEAR + _SOC
+    a[power : power + 3] = -eye[[_H[0], _H[1], _U]]
+    a[power + 3 : power + 6] = -eye[[_U, _H[2], _T]]
+    return a, b
+
+
+_CUBE_A, _CUBE_B = _cube_template()
+
+
+def _cube_rows(data: _ProgramData) -> tuple[np.ndarray, np.ndarray]:
+    """cube_program(1)'s rows A (95, 24) and right side b (95,) of one set (A x + s = b, s in
+    _CUBE_CONES): ||base + (c + sign h / 2) tan - z|| <= 1 - margin for every corner and limb,
+    the friction rows at the worst corner, the cube inside the cell."""
+    a, b = _CUBE_A.copy(), _CUBE_B.copy()
+    b[3:6] = data.ub
+    a[6:14, _C], a[6:14, _H] = data.A, 0.5 * np.abs(data.A)
+    b[6:14] = data.b - PROGRAM_MARGIN
+    tangent = data.tan[_LIMB]  # (24, 2)
+    half_sign = -0.5 * CORNER_SIGNS[_CORNER, _LIMB]
+    for axis in range(2):
+        a[_SOC_ROW + 1 + axis, _LIMB] = -tangent[:, axis]
+        a[_SOC_ROW + 1 + axis, 3 + _LIMB] = half_sign * tangent[:, axis]
+        b[_SOC_ROW + 1 + axis] = data.base[_LIMB, axis]
+    return a, b
 
 
 def _certify(

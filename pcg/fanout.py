@@ -58,13 +58,14 @@ def solve_triples(
     solutions = []
     t_cells = t_cubes = 0.0
     memo: dict = {}
+    polygons: dict = {}
     failures = 0
     for triple in triples:
         t0 = time.perf_counter()
         cell = cell_constraints(tunnel, triple, mu, memo)
         found = []
         for orientation in range(3):
-            box = set_bounds(tunnel, cell, orientation, radius)
+            box = set_bounds(tunnel, cell, orientation, radius, polygons)
             if box is not None:
                 found.append((orientation, box))
         t1 = time.perf_counter()

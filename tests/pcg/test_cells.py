@@ -10,8 +10,8 @@ import pytest
 from support import plan_checked, sets_and_cubes, tunnel_of
 from tunnels import GAP, STRAIGHT, R, example, request, with_mode
 
-from pcg.cells import candidate_triples
-from pcg.constraints import box_liftable, pair_margins
+from pcg.cells import candidate_triples, set_bounds
+from pcg.constraints import box_liftable, cell_constraints, pair_margins
 from pcg.cubes import separation_axis, solve_cubes
 
 # One limb on the left wall (0), two on the right (1), and vice versa: the lone limb cannot be
@@ -165,3 +165,30 @@ def test_paper_example_cell_counts():
     for walls in cells:
         # Sets of one cell exist only when the braced pairs span two walls.
         assert len(set(walls)) >= 2
+
+
+@pytest.mark.parametrize("name", ["paper", "bend"])
+def test_set_bounds_with_the_polygon_memo_are_the_bounds_without(name):
+    """The memo of first-pair polygons (shared by one tunnel's cells) changes no set: every
+    candidate triple, in every orientation and in every limb order, gives the very same arrays
+    (or the same None) with and without it."""
+    req = example(name)
+    tunnel = tunnel_of(req)
+    mu = req["friction"]
+    rows: dict = {}
+    polygons: dict = {}
+    found = looked = 0
+    for triple in candidate_triples(tunnel, R):
+        for walls in set(itertools.permutations(triple)):
+            cell = cell_constraints(tunnel, walls, mu, rows)
+            for orientation in range(3):
+                looked += 1
+                plain = set_bounds(tunnel, cell, orientation, R)
+                memo = set_bounds(tunnel, cell, orientation, R, polygons)
+                assert (plain is None) == (memo is None), (walls, orientation)
+                if plain is not None and memo is not None:
+                    found += 1
+                    np.testing.assert_array_equal(plain[0], memo[0])
+                    np.testing.assert_array_equal(plain[1], memo[1])
+    assert found > 10
+    assert len(polygons) < looked / 4  # the cells share far fewer polygons than they are
