@@ -25,10 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .fibres import search_fibres
-from .grid import GridBoxes
 from .model import Certificate, Proof
 from .outer import (
+    CoverBoxes,
     CoverCells,
     _csr,
     cell_counts,
@@ -46,6 +45,7 @@ MIN_BUDGET_SECONDS = 0.05  # a level this cheap is always worth running
 COVER_MIN_BOXES = 200_000  # "bound" may always build levels this large (about 0.5 s)
 COVER_MIN_BOXES_NO_GAIT = 2_000_000
 RATE_MARGIN = 1.5  # finer levels cost somewhat more per estimated box (measured up to 1.5x)
+DEPTH = np.int32  # box numbers and moves (a level has far fewer than 2**31 boxes)
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,7 @@ class CoverLevel:
     reached_box_walls: np.ndarray
     seconds: float
     counts: np.ndarray | None = None
-    grid: GridBoxes | None = None
+    grid: CoverBoxes | None = None
     cells: CoverCells | None = None
     from_start: np.ndarray | None = None
     to_target: np.ndarray | None = None
@@ -140,32 +140,94 @@ class CoverOutcome:
 
 
 def search_both_ways(
-    boxes: GridBoxes, cells: CoverCells, target: np.ndarray
+    boxes: CoverBoxes, cells: CoverCells, target: np.ndarray
 ) -> tuple[int | None, np.ndarray, np.ndarray]:
     """Fewest moves from S to T in the cover (None if none) and every box's moves from S and
     to T (-1: none). Backwards, a limb may also be put back on its point cell (forwards it
     never is): that only shortens the distances to T, so pruning by them stays sound."""
     m = boxes.index.shape[0]
-    none = np.full(m, -1, dtype=np.int64)
+    none = np.full(m, -1, dtype=DEPTH)
     is_start = np.all(boxes.index == cells.point_cell[None], axis=1)
     if not is_start.any():
         return None, none, none
     tol = 1e-9 * (1.0 + np.abs(target))
-    inside = (boxes.lower - tol <= target[None]) & (target[None] <= boxes.upper + tol)
-    never = np.zeros(boxes.liftable.shape, bool)
-    forward = search_fibres(
-        boxes, np.flatnonzero(is_start), never, boxes.liftable & cells.regular[boxes.index]
+    holds = (cells.lower[:, None] - tol <= target[None]) & (
+        target[None] <= cells.upper[:, None] + tol
     )
-    at_target = np.flatnonzero(inside.all(axis=1))
-    backward = search_fibres(boxes, at_target, never, boxes.liftable)
+    inside = np.stack([holds[boxes.index[:, a], a] for a in range(3)], axis=1)
+    fibres = [_Fibres.along(boxes, a) for a in range(3)]
+    regular = cells.regular[boxes.index]
+    forward = _distances(fibres, np.flatnonzero(is_start), regular)
+    backward = _distances(fibres, np.flatnonzero(inside.all(axis=1)), None)
     # T is entered from a box whose other two cells hold T's footholds, lifting a braced limb.
     entry = boxes.liftable.copy()
     for a in range(3):
         entry[:, a] &= inside[:, [x for x in range(3) if x != a]].all(axis=1)
-    entry &= (forward.depth >= 0)[:, None]
+    entry &= (forward >= 0)[:, None]
     rows = np.flatnonzero(entry.any(axis=1))
-    bound = int(forward.depth[rows].min()) + 1 if rows.size else None
-    return bound, forward.depth, backward.depth
+    bound = int(forward[rows].min()) + 1 if rows.size else None
+    return bound, forward, backward
+
+
+@dataclass(frozen=True)
+class _Fibres:
+    """The fibres of one axis a: liftable boxes sharing their other two cells. ``of`` (M,) is
+    each box's fibre (-1 if limb a is not liftable there), ``members`` its liftable boxes
+    grouped by fibre, fibre f's being members[start[f]:start[f + 1]]."""
+
+    of: np.ndarray
+    members: np.ndarray
+    start: np.ndarray
+
+    @staticmethod
+    def along(boxes: CoverBoxes, axis: int) -> _Fibres:
+        l, m = [x for x in range(3) if x != axis]
+        members = np.flatnonzero(boxes.liftable[:, axis]).astype(DEPTH)
+        span = np.int64(boxes.index.max()) + 1 if members.size else np.int64(1)
+        keys = boxes.index[members, l].astype(np.int64) * span + boxes.index[members, m]
+        order = np.argsort(keys)
+        members, keys = members[order], keys[order]
+        first = np.ones(keys.shape[0], bool)
+        first[1:] = keys[1:] != keys[:-1]
+        of = np.full(boxes.index.shape[0], -1, DEPTH)
+        of[members] = np.cumsum(first, dtype=DEPTH) - 1
+        start = np.append(np.flatnonzero(first), keys.shape[0]).astype(DEPTH)
+        return _Fibres(of, members, start)
+
+
+def _distances(
+    fibres: list[_Fibres], sources: np.ndarray, regular: np.ndarray | None
+) -> np.ndarray:
+    """(M,) fewest moves from ``sources`` to every box (-1: unreachable): limb a is lifted from
+    a box where it is liftable and placed into any box of the same fibre (where the limb's
+    cell is ``regular`` (M, 3), unless None). The same distances as pcg.fibres.search_fibres
+    with those sources and members (a breadth-first search: each fibre is expanded once, at
+    the first level that reaches it), without its parents; each level costs its own size."""
+    depth = np.full(fibres[0].of.shape[0], -1, DEPTH)
+    frontier = np.unique(sources).astype(DEPTH)
+    depth[frontier] = 0
+    expanded = [np.zeros(f.start.shape[0] - 1, bool) for f in fibres]
+    d = 0
+    while frontier.size:
+        d += 1
+        reached = []
+        for a, f in enumerate(fibres):
+            ids = f.of[frontier]
+            ids = ids[ids >= 0]
+            ids = np.unique(ids[~expanded[a][ids]])
+            if not ids.size:
+                continue
+            expanded[a][ids] = True
+            lo, counts = f.start[ids], f.start[ids + 1] - f.start[ids]
+            shift = np.repeat(lo - (np.cumsum(counts) - counts), counts)
+            boxes = f.members[shift + np.arange(shift.shape[0], dtype=DEPTH)]
+            if regular is not None:
+                boxes = boxes[regular[boxes, a]]
+            boxes = boxes[depth[boxes] < 0]
+            depth[boxes] = d
+            reached.append(boxes)
+        frontier = np.concatenate(reached) if reached else np.empty(0, DEPTH)
+    return depth
 
 
 def build_level(
@@ -216,18 +278,18 @@ def build_level(
     if previous is not None and exchanges is not None and (bound is None or bound > exchanges):
         bound = exchanges  # no gait shorter than the known one passes the kept boxes
     # Only a proof needs its region's boxes; a connected level keeps just the walls.
-    reached = from_start >= 0
-    region = reached if bound is None else np.zeros_like(reached)
+    reached = grid.index[from_start >= 0]
+    region = reached if bound is None else reached[:0]
     return CoverLevel(
         resolution,
         int(grid.index.shape[0]),
         estimate,
         bound,
         None,
-        tuple(sorted({int(w) for w in np.unique(grid.wall[reached])})),
-        grid.lower[region],
-        grid.upper[region],
-        grid.wall[region],
+        tuple(sorted({int(w) for w in np.unique(cells.wall[reached])})),
+        cells.lower[region],
+        cells.upper[region],
+        cells.wall[region],
         time.perf_counter() - t0,
         counts,
         grid,

@@ -38,13 +38,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from .constraints import radius_squared
-from .grid import GridBoxes
 from .tunnel import Tunnel, segment_distances
 
 CHECKER_SLACK = 1e-9  # the model's equilibrium slack and reach tolerance, times R
 _ROW_PAIRS = list(itertools.combinations(range(4), 2))
 _ROW_TRIPLES = list(itertools.combinations(range(4), 3))
-_BOX_CHUNK = 2_000_000
+_BOX_CHUNK = 500_000
+BOX_INDEX = np.int32  # cell indices of the cover's boxes (a level has far fewer cells)
+_PAIR_CHUNK = 65_536  # pair tests at a time (about 40 MB of candidates)
 
 
 @dataclass(frozen=True)
@@ -85,26 +86,61 @@ def cover_cells(tunnel: Tunnel, counts: np.ndarray, start: np.ndarray, start_wal
     return CoverCells(lower, upper, wall, regular)
 
 
-def _pair_slack(tunnel: Tunnel, mu: float, wi: int, wj: int, ui, vi) -> np.ndarray:
-    """Best common slack of the four friction inequalities over cell rectangles.
-
-    ui (N, 2) local [lo, hi] positions on wall ``wi`` of limb l, vi (N, 2) on wall ``wj`` of
-    limb m. Returns (N,) max over the rectangle of min_k -g_k.d / |g_k| (plane units): the pair
-    can be braced somewhere in the rectangle with slack > x iff the value is > x.
-    """
+def _wall_pair_rows(tunnel: Tunnel, mu: float, wi: np.ndarray, wj: np.ndarray):
+    """The four friction rows of limb pairs on walls (wi[k], wj[k]), as affine functions of
+    the two local positions: g_r.d = alpha[k, r] u + beta[k, r] v + gamma[k, r] (K, 4) each,
+    with d = (P_j + v t_j) - (P_i + u t_i) and g_r normalised."""
     t_i, n_i = tunnel.tangent[wi], tunnel.normal[wi]
     t_j, n_j = tunnel.tangent[wj], tunnel.normal[wj]
-    g = np.array([t_i - mu * n_i, -t_i - mu * n_i, t_j + mu * n_j, -t_j + mu * n_j])
-    g /= np.linalg.norm(g, axis=1, keepdims=True)
-    # g_k.d = alpha_k u + beta_k v + gamma_k with d = (P_j + v t_j) - (P_i + u t_i).
-    alpha, beta = -(g @ t_i), g @ t_j
-    gamma = g @ (tunnel.start[wj] - tunnel.start[wi])
+    g = np.stack([t_i - mu * n_i, -t_i - mu * n_i, t_j + mu * n_j, -t_j + mu * n_j], axis=1)
+    g /= np.linalg.norm(g, axis=2, keepdims=True)
+    offset = tunnel.start[wj] - tunnel.start[wi]
+    alpha = -(g[..., 0] * t_i[:, None, 0] + g[..., 1] * t_i[:, None, 1])
+    beta = g[..., 0] * t_j[:, None, 0] + g[..., 1] * t_j[:, None, 1]
+    gamma = g[..., 0] * offset[:, None, 0] + g[..., 1] * offset[:, None, 1]
+    return alpha, beta, gamma
+
+
+def pair_slack(
+    tunnel: Tunnel, mu: float, wi: np.ndarray, wj: np.ndarray, ui: np.ndarray, vi: np.ndarray
+) -> np.ndarray:
+    """Best common slack of the four friction inequalities over cell rectangles.
+
+    wi, wj (N,) the walls of limbs l and m; ui (N, 2) local [lo, hi] positions of l on wall
+    wi, vi (N, 2) of m on wj. Returns (N,) max over the rectangle of min_r -g_r.d / |g_r|
+    (plane units): the pair can be braced somewhere in the rectangle with slack > x iff the
+    value is > x.
+
+    The maximum of a minimum of four affine functions over a rectangle (a two-variable LP) is
+    at a vertex of the LP: a corner, a point of an edge where two rows are equal, or a point
+    where three rows are equal. Every candidate is clipped into the rectangle (a clipped or
+    undefined candidate is still a point of it, so the maximum over candidates never exceeds
+    the true one, and it includes every defined vertex). Rows are handled in chunks of
+    _PAIR_CHUNK, each row with its own walls.
+    """
+    wi, wj = np.asarray(wi, np.int64), np.asarray(wj, np.int64)
+    n_walls = np.int64(tunnel.n_walls)
+    keys, row_key = np.unique(wi * n_walls + wj, return_inverse=True)
+    alpha, beta, gamma = _wall_pair_rows(tunnel, mu, keys // n_walls, keys % n_walls)
+    out = np.empty(wi.shape[0])
+    for c in range(0, wi.shape[0], _PAIR_CHUNK):
+        k = row_key.ravel()[c : c + _PAIR_CHUNK]
+        out[c : c + _PAIR_CHUNK] = _rectangle_slack(
+            alpha[k], beta[k], gamma[k], ui[c : c + _PAIR_CHUNK], vi[c : c + _PAIR_CHUNK]
+        )
+    return out
+
+
+def _rectangle_slack(alpha, beta, gamma, ui, vi) -> np.ndarray:
+    """pair_slack of rows with coefficients alpha, beta, gamma (N, 4) and rectangles (N, 2)."""
     u0, u1, v0, v1 = ui[:, 0:1], ui[:, 1:2], vi[:, 0:1], vi[:, 1:2]
     cu = [u0, u1, u0, u1]
     cv = [v0, v0, v1, v1]
     with np.errstate(divide="ignore", invalid="ignore"):
         for k, m in _ROW_PAIRS:
-            da, db, dg = alpha[k] - alpha[m], beta[k] - beta[m], gamma[k] - gamma[m]
+            da = (alpha[:, k] - alpha[:, m])[:, None]
+            db = (beta[:, k] - beta[:, m])[:, None]
+            dg = (gamma[:, k] - gamma[:, m])[:, None]
             for u in (u0, u1):
                 cu.append(u)
                 cv.append(-(dg + da * u) / db)
@@ -112,19 +148,20 @@ def _pair_slack(tunnel: Tunnel, mu: float, wi: int, wj: int, ui, vi) -> np.ndarr
                 cu.append(-(dg + db * v) / da)
                 cv.append(v)
         for k, m, q in _ROW_TRIPLES:
-            a = np.array(
-                [[alpha[k] - alpha[m], beta[k] - beta[m]], [alpha[k] - alpha[q], beta[k] - beta[q]]]
-            )
-            rhs = -np.array([gamma[k] - gamma[m], gamma[k] - gamma[q]])
-            det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-            x = (rhs[0] * a[1, 1] - rhs[1] * a[0, 1]) / det
-            y = (a[0, 0] * rhs[1] - a[1, 0] * rhs[0]) / det
-            cu.append(np.broadcast_to(x, u0.shape))
-            cv.append(np.broadcast_to(y, v0.shape))
+            a00, a01 = alpha[:, k] - alpha[:, m], beta[:, k] - beta[:, m]
+            a10, a11 = alpha[:, k] - alpha[:, q], beta[:, k] - beta[:, q]
+            r0, r1 = -(gamma[:, k] - gamma[:, m]), -(gamma[:, k] - gamma[:, q])
+            det = a00 * a11 - a01 * a10
+            cu.append(((r0 * a11 - r1 * a01) / det)[:, None])
+            cv.append(((a00 * r1 - a10 * r0) / det)[:, None])
     u = np.clip(np.nan_to_num(np.concatenate(cu, axis=1), nan=0.0), u0, u1)
     v = np.clip(np.nan_to_num(np.concatenate(cv, axis=1), nan=0.0), v0, v1)
-    values = alpha[:, None, None] * u + beta[:, None, None] * v + gamma[:, None, None]
-    return (-values.max(axis=0)).max(axis=1)
+    worst = alpha[:, 0:1] * u + beta[:, 0:1] * v + gamma[:, 0:1]
+    for r in range(1, 4):
+        np.maximum(
+            worst, alpha[:, r : r + 1] * u + beta[:, r : r + 1] * v + gamma[:, r : r + 1], out=worst
+        )
+    return -worst.min(axis=1)
 
 
 def _slack_threshold(mu: float, radius: float) -> float:
@@ -137,13 +174,14 @@ def pair_possible(
     tunnel: Tunnel, mu: float, radius: float, cells: CoverCells, left, right
 ) -> np.ndarray:
     """(P,) bool: cells ``left[i]`` and ``right[i]`` may hold a braced limb pair: different
-    walls, within 2R of each other, and a positive best slack over their rectangle."""
+    walls, within 2R of each other, and a positive best slack over their rectangle. Symmetric
+    in the two cells (the lower wall is put first)."""
     left, right = np.asarray(left, np.int64), np.asarray(right, np.int64)
     ok = np.zeros(left.shape[0], bool)
     wl, wr = cells.wall[left], cells.wall[right]
-    swap = wl > wr  # the test is symmetric: put the lower wall first
+    swap = wl > wr
     lo_c, hi_c = np.where(swap, right, left), np.where(swap, left, right)
-    wi_all, wj_all = np.minimum(wl, wr), np.maximum(wl, wr)
+    wi, wj = np.minimum(wl, wr), np.maximum(wl, wr)
     local_lo = cells.lower - tunnel.offset[cells.wall]
     local_hi = cells.upper - tunnel.offset[cells.wall]
     mid = (
@@ -152,16 +190,12 @@ def pair_possible(
     )
     half = 0.5 * (local_hi - local_lo)
     gap = np.linalg.norm(mid[lo_c] - mid[hi_c], axis=-1) - half[lo_c] - half[hi_c]
-    candidate = (wi_all != wj_all) & (gap <= 2.0 * radius * (1 + CHECKER_SLACK))
-    keys = wi_all * tunnel.n_walls + wj_all
-    threshold = _slack_threshold(mu, radius)
-    for key in np.unique(keys[candidate]):
-        rows = np.flatnonzero(candidate & (keys == key))
-        wi, wj = divmod(int(key), tunnel.n_walls)
-        ci, cj = lo_c[rows], hi_c[rows]
-        ui = np.stack([local_lo[ci], local_hi[ci]], axis=1)
-        vi = np.stack([local_lo[cj], local_hi[cj]], axis=1)
-        ok[rows] = _pair_slack(tunnel, mu, wi, wj, ui, vi) > threshold
+    rows = np.flatnonzero((wi != wj) & (gap <= 2.0 * radius * (1 + CHECKER_SLACK)))
+    ci, cj = lo_c[rows], hi_c[rows]
+    ui = np.stack([local_lo[ci], local_hi[ci]], axis=1)
+    vi = np.stack([local_lo[cj], local_hi[cj]], axis=1)
+    slack = pair_slack(tunnel, mu, wi[rows], wj[rows], ui, vi)
+    ok[rows] = slack > _slack_threshold(mu, radius)
     return ok
 
 
@@ -189,23 +223,35 @@ def _csr(pairs: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     return indptr, both[:, 1]
 
 
+def _cell_centres(tunnel: Tunnel, cells: CoverCells) -> tuple[np.ndarray, np.ndarray]:
+    """Planar centres (C, 2) and half lengths (C,) of the cells."""
+    local = 0.5 * (cells.lower + cells.upper) - tunnel.offset[cells.wall]
+    mid = tunnel.start[cells.wall] + local[:, None] * tunnel.tangent[cells.wall]
+    return mid, 0.5 * (cells.upper - cells.lower)
+
+
+def _centre_radius(p: np.ndarray) -> np.ndarray:
+    """(K,) smallest enclosing radius of three points p (K, 3, 2): the boxes' cell centres."""
+    a2, b2, c2 = (
+        np.einsum("ij,ij->i", d, d)
+        for d in (p[:, 1] - p[:, 2], p[:, 0] - p[:, 2], p[:, 0] - p[:, 1])
+    )
+    return np.sqrt(np.maximum(radius_squared(a2, b2, c2), 0.0))
+
+
+def _reach_limit(radius: float) -> float:
+    return radius * (1 + CHECKER_SLACK) + 1e-12 * radius
+
+
 def _reach_ok(tunnel: Tunnel, cells: CoverCells, radius: float, idx: np.ndarray) -> np.ndarray:
     """(M,) bool: the three cells may hold footholds within reach (1-Lipschitz radius test),
     computed in chunks of _BOX_CHUNK boxes."""
-    local = 0.5 * (cells.lower + cells.upper) - tunnel.offset[cells.wall]
-    mid = tunnel.start[cells.wall] + local[:, None] * tunnel.tangent[cells.wall]
-    half = 0.5 * (cells.upper - cells.lower)
-    limit = radius * (1 + CHECKER_SLACK) + 1e-12 * radius
+    mid, half = _cell_centres(tunnel, cells)
+    limit = _reach_limit(radius)
     ok = np.empty(idx.shape[0], bool)
     for c in range(0, idx.shape[0], _BOX_CHUNK):
         chunk = idx[c : c + _BOX_CHUNK]
-        p = mid[chunk]  # (K, 3, 2)
-        a2, b2, c2 = (
-            np.einsum("ij,ij->i", d, d)
-            for d in (p[:, 1] - p[:, 2], p[:, 0] - p[:, 2], p[:, 0] - p[:, 1])
-        )
-        r = np.sqrt(np.maximum(radius_squared(a2, b2, c2), 0.0))
-        ok[c : c + _BOX_CHUNK] = r - half[chunk].max(axis=1) <= limit
+        ok[c : c + _BOX_CHUNK] = _centre_radius(mid[chunk]) - half[chunk].max(axis=1) <= limit
     return ok
 
 
@@ -215,9 +261,19 @@ def count_boxes(indptr: np.ndarray) -> int:
     return int(3 * np.sum(degree.astype(np.int64) ** 2))
 
 
+@dataclass
+class CoverBoxes:
+    """The boxes of one cover level: cell indices (M, 3) int32 into its CoverCells, and
+    liftable (M, 3) bool: limb a may be lifted (the other two cells may be braced). Their
+    intervals and walls are the cells' (``cells.lower[index]``), not stored per box."""
+
+    index: np.ndarray
+    liftable: np.ndarray
+
+
 def enumerate_cover(
     tunnel: Tunnel, cells: CoverCells, radius: float, indptr, neighbours
-) -> GridBoxes:
+) -> CoverBoxes:
     """Every box (one cell per limb) with two pairs that may be braced and possible reach."""
     n = cells.lower.shape[0]
     points = cells.point_cell
@@ -238,10 +294,7 @@ def enumerate_cover(
             idx[:, b] = np.tile(nb_, na.size)
             parts.append(idx)
     if not parts:
-        empty = np.empty((0, 3))
-        return GridBoxes(
-            empty.astype(np.int64), empty, empty, empty.astype(bool), empty.astype(int)
-        )
+        return CoverBoxes(np.empty((0, 3), BOX_INDEX), np.empty((0, 3), bool))
     idx = np.concatenate(parts)
     keys = (idx[:, 0] * n + idx[:, 1]) * n + idx[:, 2]
     _, first = np.unique(keys, return_index=True)
@@ -257,12 +310,12 @@ def enumerate_cover(
             continue
         pos = np.minimum(np.searchsorted(pair_keys, key), pair_keys.size - 1)
         liftable[:, x] = pair_keys[pos] == key
-    lower = cells.lower[idx]
-    upper = cells.upper[idx]
-    return GridBoxes(idx, lower, upper, liftable, cells.wall[idx])
+    return CoverBoxes(idx.astype(BOX_INDEX), liftable)
 
 
 CHILD_BITS = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], np.int64)
+# Column of the pair (bit of the lower cell, bit of the higher cell) in a 4-child pair table.
+_QUAD = np.array([[0, 0], [0, 1], [1, 0], [1, 1]])
 
 
 def refined_boxes(
@@ -272,39 +325,57 @@ def refined_boxes(
     cells: CoverCells,
     parents: np.ndarray,
     coarse_regular: int,
-) -> GridBoxes:
+) -> CoverBoxes:
     """The boxes of the next level inside ``parents`` (K, 3), boxes of the level before (with
     ``coarse_regular`` regular cells): each regular cell has become the two fine cells 2c and
     2c + 1, a point cell stays a point cell; the 8 children of every parent are tested.
 
-    Children of distinct parents are distinct, so no deduplication is needed; each pair test
-    is made once per distinct pair of parent cells and its (up to) 4 children."""
+    Children of distinct parents are distinct, so no deduplication is needed. The pair test is
+    symmetric in its two cells, so it is made once per distinct unordered pair of parent cells
+    (over all three limb pairs) and its 4 children. The reach test is skipped for children of
+    a parent whose cell centres lie within R of a common point: a child's centres are at most
+    its largest half cell length H from its parent's (each child cell is half its parent), so
+    its centre radius is at most the parent's plus H, and the child test r - H <= R (1 + 1e-9)
+    holds with a margin of 1e-9 R, far above rounding; every other child is tested as before.
+    """
     g = np.int64(coarse_regular)
     parent = np.asarray(parents, np.int64)
+    regular = parent < g  # (K, 3)
+    first_child = np.where(regular, 2 * parent, parent + g)  # bit 0; bit 1 is + 1 if regular
+    # (K, 8) children; a point cell has one child, so its bit-1 copies are dropped.
+    valid = ~((~regular)[:, None, :] & (CHILD_BITS[None] == 1)).any(axis=2)
+    n_coarse = g + 3
+    sides = [[y for y in range(3) if y != x] for x in range(3)]
+    low = np.concatenate([np.minimum(parent[:, l], parent[:, m]) for l, m in sides])
+    high = np.concatenate([np.maximum(parent[:, l], parent[:, m]) for l, m in sides])
+    keys, inverse = np.unique(low * n_coarse + high, return_inverse=True)
+    inverse = inverse.ravel().reshape(3, -1)
+    del low, high
+    pl, pm = keys // n_coarse, keys % n_coarse
 
     def child(c: np.ndarray, bit: np.ndarray) -> np.ndarray:
-        return np.where(c < g, 2 * c + bit, 2 * g + (c - g))
+        return np.where(c < g, 2 * c + bit, c + g)
 
-    # (K, 8) children; a point cell has one child, so its bit-1 copies are dropped.
-    bits = CHILD_BITS[None]  # (1, 8, 3)
-    point = parent >= g  # (K, 3)
-    valid = ~(point[:, None, :] & (bits == 1)).any(axis=2)
+    fl, fm = child(pl[:, None], _QUAD[None, :, 0]), child(pm[:, None], _QUAD[None, :, 1])
+    ok = pair_possible(tunnel, mu, radius, cells, fl.ravel(), fm.ravel()).reshape(-1, 4)
+    del keys, pl, pm, fl, fm
     liftable = np.empty(valid.shape + (3,), bool)
-    n_coarse = np.int64(g + 3)
-    for x in range(3):
-        l, m = [y for y in range(3) if y != x]
-        keys, inverse = np.unique(parent[:, l] * n_coarse + parent[:, m], return_inverse=True)
-        pl, pm = keys // n_coarse, keys % n_coarse
-        quad = np.array([[0, 0], [0, 1], [1, 0], [1, 1]])
-        fl = child(pl[:, None], quad[None, :, 0])
-        fm = child(pm[:, None], quad[None, :, 1])
-        ok = pair_possible(tunnel, mu, radius, cells, fl.ravel(), fm.ravel()).reshape(-1, 4)
-        column = 2 * CHILD_BITS[:, l] + CHILD_BITS[:, m]  # (8,)
-        liftable[:, :, x] = ok[inverse.ravel()[:, None], column[None, :]]
+    for x, (l, m) in enumerate(sides):
+        flipped = (parent[:, l] > parent[:, m])[:, None]
+        bl, bm = CHILD_BITS[None, :, l], CHILD_BITS[None, :, m]
+        column = np.where(flipped, 2 * bm + bl, 2 * bl + bm)  # (K, 8)
+        liftable[:, :, x] = ok[inverse[x][:, None], column]
     keep = valid & (liftable.sum(axis=2) >= 2)
     rows, which = np.nonzero(keep)
-    idx = child(parent[rows], CHILD_BITS[which])
+    del keep, valid
+    idx = (first_child[rows] + CHILD_BITS[which]).astype(BOX_INDEX)
     liftable = liftable[rows, which]
-    reach = _reach_ok(tunnel, cells, radius, idx)
-    idx, liftable = idx[reach], liftable[reach]
-    return GridBoxes(idx, cells.lower[idx], cells.upper[idx], liftable, cells.wall[idx])
+    mid, _ = _cell_centres(tunnel, cells)
+    sure = np.empty(parent.shape[0], bool)
+    for c in range(0, parent.shape[0], _BOX_CHUNK):
+        one, two = first_child[c : c + _BOX_CHUNK], regular[c : c + _BOX_CHUNK]
+        sure[c : c + _BOX_CHUNK] = _centre_radius(0.5 * (mid[one] + mid[one + two])) <= radius
+    test = np.flatnonzero(~sure[rows])
+    reach = np.ones(idx.shape[0], bool)
+    reach[test] = _reach_ok(tunnel, cells, radius, idx[test])
+    return CoverBoxes(idx[reach], liftable[reach])
