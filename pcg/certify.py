@@ -207,6 +207,7 @@ def _distances(
     frontier = np.unique(sources).astype(DEPTH)
     depth[frontier] = 0
     expanded = [np.zeros(f.start.shape[0] - 1, bool) for f in fibres]
+    slot = [np.zeros(f.start.shape[0] - 1, DEPTH) for f in fibres]
     d = 0
     while frontier.size:
         d += 1
@@ -214,10 +215,14 @@ def _distances(
         for a, f in enumerate(fibres):
             ids = f.of[frontier]
             ids = ids[ids >= 0]
-            ids = np.unique(ids[~expanded[a][ids]])
+            ids = ids[~expanded[a][ids]]
             if not ids.size:
                 continue
             expanded[a][ids] = True
+            # Each fibre once (whichever of its positions is written last): no sort needed.
+            at = np.arange(ids.shape[0], dtype=DEPTH)
+            slot[a][ids] = at
+            ids = ids[slot[a][ids] == at]
             lo, counts = f.start[ids], f.start[ids + 1] - f.start[ids]
             shift = np.repeat(lo - (np.cumsum(counts) - counts), counts)
             boxes = f.members[shift + np.arange(shift.shape[0], dtype=DEPTH)]

@@ -45,7 +45,7 @@ _ROW_PAIRS = list(itertools.combinations(range(4), 2))
 _ROW_TRIPLES = list(itertools.combinations(range(4), 3))
 _BOX_CHUNK = 500_000
 BOX_INDEX = np.int32  # cell indices of the cover's boxes (a level has far fewer cells)
-_PAIR_CHUNK = 65_536  # pair tests at a time (about 40 MB of candidates)
+_PAIR_CHUNK = 16_384  # pair tests at a time (4 MB per array of their 32 candidates)
 
 
 @dataclass(frozen=True)
@@ -116,18 +116,14 @@ def pair_slack(
     where three rows are equal. Every candidate is clipped into the rectangle (a clipped or
     undefined candidate is still a point of it, so the maximum over candidates never exceeds
     the true one, and it includes every defined vertex). Rows are handled in chunks of
-    _PAIR_CHUNK, each row with its own walls.
+    _PAIR_CHUNK, each row with its own walls' coefficients.
     """
     wi, wj = np.asarray(wi, np.int64), np.asarray(wj, np.int64)
-    n_walls = np.int64(tunnel.n_walls)
-    keys, row_key = np.unique(wi * n_walls + wj, return_inverse=True)
-    alpha, beta, gamma = _wall_pair_rows(tunnel, mu, keys // n_walls, keys % n_walls)
     out = np.empty(wi.shape[0])
     for c in range(0, wi.shape[0], _PAIR_CHUNK):
-        k = row_key.ravel()[c : c + _PAIR_CHUNK]
-        out[c : c + _PAIR_CHUNK] = _rectangle_slack(
-            alpha[k], beta[k], gamma[k], ui[c : c + _PAIR_CHUNK], vi[c : c + _PAIR_CHUNK]
-        )
+        part = slice(c, c + _PAIR_CHUNK)
+        alpha, beta, gamma = _wall_pair_rows(tunnel, mu, wi[part], wj[part])
+        out[part] = _rectangle_slack(alpha, beta, gamma, ui[part], vi[part])
     return out
 
 
@@ -279,23 +275,30 @@ def enumerate_cover(
     points = cells.point_cell
     axis_ok = np.tile(cells.regular[:, None], (1, 3))
     axis_ok[points, np.arange(3)] = True  # limb a may use its own point cell
+    owner = np.repeat(np.arange(n), np.diff(indptr))
+    # Each axis's neighbours of every cell, those allowed on that axis: a CSR each.
+    allowed = []
+    for a in range(3):
+        keep = axis_ok[neighbours, a]
+        allowed.append((np.searchsorted(owner[keep], np.arange(n + 1)), neighbours[keep]))
     parts = []
     for o in range(3):
         a, b = [x for x in range(3) if x != o]
+        (ptr_a, nb_a), (ptr_b, nb_b) = allowed[a], allowed[b]
         centre = np.flatnonzero(axis_ok[:, o])
-        for c in centre:
-            nb = neighbours[indptr[c] : indptr[c + 1]]
-            na, nb_ = nb[axis_ok[nb, a]], nb[axis_ok[nb, b]]
-            if not na.size or not nb_.size:
-                continue
-            idx = np.empty((na.size * nb_.size, 3), dtype=np.int64)
-            idx[:, o] = c
-            idx[:, a] = np.repeat(na, nb_.size)
-            idx[:, b] = np.tile(nb_, na.size)
-            parts.append(idx)
-    if not parts:
-        return CoverBoxes(np.empty((0, 3), BOX_INDEX), np.empty((0, 3), bool))
+        deg_a, deg_b = np.diff(ptr_a)[centre], np.diff(ptr_b)[centre]
+        # Centre c's boxes: every allowed neighbour on a (slow) with every one on b (fast).
+        total = deg_a * deg_b
+        c_of = np.repeat(np.arange(centre.shape[0]), total)
+        k = np.arange(c_of.shape[0]) - np.repeat(np.cumsum(total) - total, total)
+        idx = np.empty((c_of.shape[0], 3), dtype=np.int64)
+        idx[:, o] = centre[c_of]
+        idx[:, a] = nb_a[ptr_a[centre][c_of] + k // deg_b[c_of]]
+        idx[:, b] = nb_b[ptr_b[centre][c_of] + k % deg_b[c_of]]
+        parts.append(idx)
     idx = np.concatenate(parts)
+    if not idx.shape[0]:
+        return CoverBoxes(np.empty((0, 3), BOX_INDEX), np.empty((0, 3), bool))
     keys = (idx[:, 0] * n + idx[:, 1]) * n + idx[:, 2]
     _, first = np.unique(keys, return_index=True)
     idx = idx[np.sort(first)]
@@ -341,7 +344,8 @@ def refined_boxes(
     g = np.int64(coarse_regular)
     parent = np.asarray(parents, np.int64)
     regular = parent < g  # (K, 3)
-    first_child = np.where(regular, 2 * parent, parent + g)  # bit 0; bit 1 is + 1 if regular
+    # The child of bit 0 (bit 1: the next cell, if regular).
+    first_child = np.where(regular, 2 * parent, parent + g).astype(BOX_INDEX)
     # (K, 8) children; a point cell has one child, so its bit-1 copies are dropped.
     valid = ~((~regular)[:, None, :] & (CHILD_BITS[None] == 1)).any(axis=2)
     n_coarse = g + 3
@@ -365,17 +369,26 @@ def refined_boxes(
         bl, bm = CHILD_BITS[None, :, l], CHILD_BITS[None, :, m]
         column = np.where(flipped, 2 * bm + bl, 2 * bl + bm)  # (K, 8)
         liftable[:, :, x] = ok[inverse[x][:, None], column]
-    keep = valid & (liftable.sum(axis=2) >= 2)
-    rows, which = np.nonzero(keep)
-    del keep, valid
-    idx = (first_child[rows] + CHILD_BITS[which]).astype(BOX_INDEX)
-    liftable = liftable[rows, which]
+    braced = liftable[..., 0] & (liftable[..., 1] | liftable[..., 2])
+    braced |= liftable[..., 1] & liftable[..., 2]  # at least two braced pairs
+    kept = np.flatnonzero(valid & braced)  # parent * 8 + child
+    del valid, braced
+    liftable = liftable.reshape(-1, 3)[kept]
+    rows, which = kept >> 3, kept & 7
+    del kept
+    idx = np.empty((rows.shape[0], 3), BOX_INDEX)
+    for a in range(3):
+        idx[:, a] = first_child[rows, a] + CHILD_BITS[which, a]
+    del which
     mid, _ = _cell_centres(tunnel, cells)
     sure = np.empty(parent.shape[0], bool)
     for c in range(0, parent.shape[0], _BOX_CHUNK):
         one, two = first_child[c : c + _BOX_CHUNK], regular[c : c + _BOX_CHUNK]
         sure[c : c + _BOX_CHUNK] = _centre_radius(0.5 * (mid[one] + mid[one + two])) <= radius
     test = np.flatnonzero(~sure[rows])
-    reach = np.ones(idx.shape[0], bool)
-    reach[test] = _reach_ok(tunnel, cells, radius, idx[test])
-    return CoverBoxes(idx[reach], liftable[reach])
+    reach = _reach_ok(tunnel, cells, radius, idx[test])
+    if reach.all():
+        return CoverBoxes(idx, liftable)
+    keep = np.ones(idx.shape[0], bool)
+    keep[test[~reach]] = False
+    return CoverBoxes(idx[keep], liftable[keep])
