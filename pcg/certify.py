@@ -283,15 +283,17 @@ def build_level(
     if previous is not None and exchanges is not None and (bound is None or bound > exchanges):
         bound = exchanges  # no gait shorter than the known one passes the kept boxes
     # Only a proof needs its region's boxes; a connected level keeps just the walls.
-    reached = grid.index[from_start >= 0]
-    region = reached if bound is None else reached[:0]
+    reached = from_start >= 0
+    touched = np.zeros(cells.wall.shape[0], bool)  # the cells of the boxes reached
+    touched[grid.index[reached]] = True
+    region = grid.index[reached] if bound is None else grid.index[:0]
     return CoverLevel(
         resolution,
         int(grid.index.shape[0]),
         estimate,
         bound,
         None,
-        tuple(sorted({int(w) for w in np.unique(cells.wall[reached])})),
+        tuple(int(w) for w in np.unique(cells.wall[touched])),
         cells.lower[region],
         cells.upper[region],
         cells.wall[region],
