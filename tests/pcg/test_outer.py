@@ -127,6 +127,35 @@ def test_the_pair_test_over_many_wall_pairs_is_the_one_wall_pair_formula(mu):
     assert 0.05 < np.mean(fast > threshold) < 0.95  # both decisions are exercised
 
 
+WIDE = corridor(winding_centre([300], []), [100, 100])  # R = 60: some triples are out of reach
+
+
+def test_level_0_is_every_triple_of_cells_tested_on_its_own():
+    problem = cover_problem(WIDE)
+    level0 = build_level(problem, None, None, 10**7)
+    cells = level0.cells
+    n = cells.lower.shape[0]
+    allowed = [
+        np.flatnonzero(cells.regular | (np.arange(n) == cells.point_cell[a])) for a in range(3)
+    ]
+    index = np.stack(np.meshgrid(*allowed, indexing="ij"), axis=-1).reshape(-1, 3)
+    liftable = np.stack(
+        [
+            pair_possible(
+                problem.tunnel, problem.mu, problem.radius, cells, index[:, l], index[:, m]
+            )
+            for l, m in ((1, 2), (0, 2), (0, 1))
+        ],
+        axis=1,
+    )
+    index, liftable = index[liftable.sum(axis=1) >= 2], liftable[liftable.sum(axis=1) >= 2]
+    reach = _reach_ok(problem.tunnel, cells, problem.radius, index)
+    assert 0 < reach.mean() < 1
+    expected = {tuple(b): tuple(f) for b, f in zip(index[reach], liftable[reach], strict=True)}
+    got = {tuple(b): tuple(f) for b, f in zip(level0.grid.index, level0.grid.liftable, strict=True)}
+    assert len(got) == level0.boxes > 1000 and got == expected
+
+
 def brute_force_children(problem: CoverProblem, cells, parents, coarse_regular: int):
     """Every child of every parent tested on its own: index (M, 3) and liftable (M, 3), and
     how many children the reach test dropped."""
@@ -153,8 +182,7 @@ def brute_force_children(problem: CoverProblem, cells, parents, coarse_regular: 
 
 
 def test_the_refined_level_is_every_child_tested_on_its_own():
-    # A corridor 100 wide (R = 60): some children of kept boxes are out of reach.
-    problem = cover_problem(corridor(winding_centre([300], []), [100, 100]))
+    problem = cover_problem(WIDE)
     level0 = build_level(problem, None, None, 10**7)
     parents = level0.grid.index
     counts = level0.counts * 2
