@@ -38,7 +38,14 @@ class PlanOptions:
         The full arrangement refuses to build more sub-cubes, or a graph with more edges, than
         this (compatible sub-cubes form cliques).
     max_grid_boxes : int
-        The automatic mode refuses to refine past this many boxes.
+        The automatic mode refuses to refine past this many boxes. The honest limit is memory:
+        a level costs about 160 bytes a box at its peak (the search: 75 for the boxes, int32
+        cells and float64 intervals, 65 for the search's arrays; the level kept for the output
+        holds 85 through certification), and only one level of this size is held at a time
+        (a phase's level that may still be chosen is built again rather than kept). 10 million
+        keep a plan at about 1.7 GB of resident memory, below 2 GB, and hold the 600-wall
+        benchmark tunnel's first level (8.6 million boxes at cells of R/6), so it plans by
+        default.
     workers : int
         Processes a caller's mapper solves the cells on. ``plan`` itself never starts
         processes: without a mapper it solves every cell in its own process and ignores this;
@@ -69,7 +76,7 @@ class PlanOptions:
     arrangement: Literal["lazy", "full"] = "lazy"
     max_subcubes: int = 1_000_000
     max_graph_edges: int = 5_000_000
-    max_grid_boxes: int = 6_000_000
+    max_grid_boxes: int = 10_000_000
     workers: int = 0
     certify: Literal["bound", "optimal", "off"] = "bound"
     max_cover_boxes: int = 12_000_000

@@ -119,13 +119,11 @@ def plan(
     stats.detail["solver_failures"] = sum(r.solver_failures for r in results)
     report("cells", 1.0)
     planning = Planning(tunnel, sets, set_cubes, ends, stats, report)
-    if problem.cubes_per_cell == "auto":
-        found = auto.plan_auto(planning, problem)
-    else:
-        found = _plan_literal(planning, problem)
     cover = None
     if problem.options.certify != "off":
-        cover, found = _certify(planning, problem, found, t_start)
+        cover, found = _certify(planning, problem, t_start)
+    else:
+        found = _search(planning, problem)
     path, boxes, used_sets, graph = found.path, found.boxes, found.used_sets, found.graph
     certificate, proof, undecided = None, None, None
     status: Status
@@ -172,12 +170,21 @@ def plan(
     )
 
 
+def _search(planning: Planning, problem: PlanInput) -> GaitSearch:
+    if problem.cubes_per_cell == "auto":
+        return auto.plan_auto(planning, problem)
+    return _plan_literal(planning, problem)
+
+
 def _certify(
-    planning: Planning, problem: PlanInput, found: GaitSearch, t_start: float
+    planning: Planning, problem: PlanInput, t_start: float
 ) -> tuple[CoverOutcome, GaitSearch]:
-    """Refine the outer cover for a bound (or a proof); in the automatic mode, while the cover
-    still connects S and T but the grid found no gait, plan again with finer tolerances.
-    Returns the cover and the (possibly new) search result."""
+    """Search, then refine the outer cover for a bound (or a proof); in the automatic mode,
+    while the cover still connects S and T but the grid found no gait, plan again with finer
+    tolerances. Returns the cover and the last search result. The search runs here so that
+    this function holds its only reference: a retry enumerates its levels after the previous
+    result's boxes are freed (a long tunnel's level is most of the plan's memory)."""
+    found = _search(planning, problem)
     options = problem.options
     tunnel, ends, stats = planning.tunnel, planning.ends, planning.stats
     bounded = CoverProblem(
@@ -224,6 +231,7 @@ def _certify(
         finer = dataclasses.replace(
             problem, options=dataclasses.replace(options, min_segment_fraction=fraction)
         )
+        del found
         found = auto.plan_auto(planning, finer, persist=True)
         stats.detail["min_segment_fraction_used"] = fraction
         cover = refine(found.path, cover)
