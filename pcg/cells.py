@@ -88,12 +88,13 @@ def _polygon_bounds(
     a = np.concatenate([rows[:, :2], _BOX_ROWS])
     b = np.concatenate([-rows[:, 2] - margin, upper, -lower])
     i, j = _line_pairs(a.shape[0])
-    det = a[i, 0] * a[j, 1] - a[i, 1] * a[j, 0]
+    ai, aj = a[i], a[j]
+    det = ai[:, 0] * aj[:, 1] - ai[:, 1] * aj[:, 0]
     ok = np.abs(det) > 1e-12
-    i, j, det = i[ok], j[ok], det[ok]
-    x = (b[i] * a[j, 1] - b[j] * a[i, 1]) / det
-    y = (a[i, 0] * b[j] - a[j, 0] * b[i]) / det
-    pts = np.stack([x, y], axis=1)
+    ai, aj, bi, bj, det = ai[ok], aj[ok], b[i[ok]], b[j[ok]], det[ok]
+    pts = np.empty((len(det), 2))
+    pts[:, 0] = (bi * aj[:, 1] - bj * ai[:, 1]) / det
+    pts[:, 1] = (ai[:, 0] * bj - aj[:, 0] * bi) / det
     inside = np.all(pts @ a.T <= b + 1e-9 * (1 + np.abs(b)), axis=1)
     if not inside.any():
         return None
@@ -101,6 +102,7 @@ def _polygon_bounds(
 
 
 _BOX_ROWS = np.concatenate([np.eye(2), -np.eye(2)])  # x <= upper, -x <= -lower
+_OTHER_PAIRS = ((1, 2), (0, 2), (0, 1))  # the two bracing pairs of each orientation
 
 
 @lru_cache(maxsize=8)
@@ -125,20 +127,22 @@ def set_bounds(
     holds the unliftable limb (its rows come from cell_constraints' memo of the wall pair), and
     those walls' whole lengths (the bounds before any tightening), so a saved result is the
     very arrays the computation gives."""
-    if not all(cell.pair_possible(p) for p in range(3) if p != orientation):
+    pairs = _OTHER_PAIRS[orientation]
+    if not (cell.pair_possible(pairs[0]) and cell.pair_possible(pairs[1])):
         return None
     margin = EQUILIBRIUM_MARGIN * radius
-    lower, upper = cell.lower.astype(float).copy(), cell.upper.astype(float).copy()
-    for index, pair in enumerate(p for p in range(3) if p != orientation):
+    lower, upper = cell.lower.astype(float), cell.upper.astype(float)  # copies
+    for index, pair in enumerate(pairs):
         limbs = [orientation, 3 - pair - orientation]  # the pair's two limbs
-        rows = cell.pairs[pair][:, limbs + [3]]
         if index == 0 and memo is not None:
             l, m = PAIR_LIMBS[pair]
             key = (cell.walls[l], cell.walls[m], orientation == l)
             if key not in memo:
+                rows = cell.pairs[pair][:, limbs + [3]]
                 memo[key] = _polygon_bounds(rows, lower[limbs], upper[limbs], margin)
             box = memo[key]
         else:
+            rows = cell.pairs[pair][:, limbs + [3]]
             box = _polygon_bounds(rows, lower[limbs], upper[limbs], margin)
         if box is None:
             return None
@@ -157,6 +161,13 @@ def set_bounds(
     return lower, upper
 
 
+@lru_cache(maxsize=8)
+def _dense_layout(n_rows: int, n_cols: int) -> tuple[np.ndarray, np.ndarray]:
+    """Row starts and column indices (int32) of a dense n_rows x n_cols matrix, row-wise."""
+    starts = np.arange(0, n_rows * n_cols, n_cols, dtype=np.int32)
+    return starts, np.tile(np.arange(n_cols, dtype=np.int32), n_rows)
+
+
 def _lp_box(
     a_ub: np.ndarray, b_ub: np.ndarray, lower: np.ndarray, upper: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray] | None:
@@ -168,23 +179,16 @@ def _lp_box(
     highs.setOptionValue("output_flag", False)
     highs.setOptionValue("presolve", "off")  # five columns: presolve costs more than it saves
     inf = highs.getInfinity()
-    highs.addVars(n_cols, np.r_[lower, [-inf] * (n_cols - 3)], np.r_[upper, [inf] * (n_cols - 3)])
-    highs.addRows(
-        n_rows,
-        np.full(n_rows, -inf),
-        b_ub,
-        a_ub.size,
-        np.arange(0, a_ub.size, n_cols, dtype=np.int32),
-        np.tile(np.arange(n_cols, dtype=np.int32), n_rows),
-        a_ub.ravel(),
-    )
-    columns = np.arange(n_cols, dtype=np.int32)
+    free = np.full(n_cols - 3, inf)
+    highs.addVars(n_cols, np.concatenate([lower, -free]), np.concatenate([upper, free]))
+    starts, columns = _dense_layout(n_rows, n_cols)
+    highs.addRows(n_rows, np.full(n_rows, -inf), b_ub, a_ub.size, starts, columns, a_ub.ravel())
     found = np.empty((2, 3))
     for axis in range(3):
         for side, sign in enumerate((1.0, -1.0)):
             cost = np.zeros(n_cols)
             cost[axis] = sign
-            highs.changeColsCost(n_cols, columns, cost)
+            highs.changeColsCost(n_cols, columns[:n_cols], cost)
             highs.run()
             if highs.getModelStatus() != HighsModelStatus.kOptimal:
                 return None
