@@ -161,30 +161,33 @@ def pair_margins(cell: CellConstraints, lower: np.ndarray, upper: np.ndarray) ->
     )
 
 
-def pair_margin_table(
-    cell: CellConstraints,
-    pair: int,
+def pair_margin_values(
+    rows_l: np.ndarray,
+    rows_m: np.ndarray,
+    const: np.ndarray,
     lower_l: np.ndarray,
     upper_l: np.ndarray,
     lower_m: np.ndarray,
     upper_m: np.ndarray,
 ) -> np.ndarray:
-    """pair_margins' value of one pair over every box made of a cell (lower_l/upper_l (P,)) of
-    its limb l and a cell ((Q,)) of its limb m, (l, m) = PAIR_LIMBS[pair] -> (P, Q).
+    """pair_margins' value of one pair (limbs l < m) from the intervals of its two limbs only:
+    rows_l, rows_m, const (4, N) are its rows' coefficients on limb l, on limb m and constant,
+    lower_l/upper_l, lower_m/upper_m (N,) the limbs' intervals -> (N,).
 
-    A pair's rows have a zero coefficient on the excluded limb, so its value over a box depends
-    on the two cells only. The arithmetic is pair_margins' term for term (centre terms summed in
-    axis order, the excluded axis adding an exact 0, then the half-width terms, then the
-    constant; the maximum over rows is exact in any order), so each entry is the very float
-    pair_margins gives for any box with these two cells (tests/pcg/test_grid_tables.py)."""
-    l, m = PAIR_LIMBS[pair]
-    rows = cell.pairs[pair][:, :, None, None]  # (4, 4, 1, 1)
-    c_l, c_m, const = rows[:, l], rows[:, m], rows[:, 3]
-    centre_l, half_l = 0.5 * (lower_l + upper_l)[:, None], 0.5 * (upper_l - lower_l)[:, None]
-    centre_m, half_m = 0.5 * (lower_m + upper_m)[None, :], 0.5 * (upper_m - lower_m)[None, :]
-    worst = (c_l * centre_l + c_m * centre_m) + (half_l * np.abs(c_l) + half_m * np.abs(c_m))
-    worst += const
-    return np.maximum(np.maximum(worst[0], worst[1]), np.maximum(worst[2], worst[3]))
+    A pair's rows have a zero coefficient on the excluded limb, so the value depends on the two
+    intervals only. The arithmetic is pair_margins' term for term (centre terms summed in axis
+    order, the excluded axis adding an exact 0; then the half-width terms; then the constant;
+    the maximum over rows is exact in any order), so it is the very float pair_margins gives
+    for any box with these two intervals (tests/pcg/test_grid_tables.py checks it)."""
+    centre_l, half_l = 0.5 * (lower_l + upper_l), 0.5 * (upper_l - lower_l)
+    centre_m, half_m = 0.5 * (lower_m + upper_m), 0.5 * (upper_m - lower_m)
+    worst = np.full(np.shape(centre_l), -np.inf)
+    for r in range(4):
+        value = (rows_l[r] * centre_l + rows_m[r] * centre_m) + (
+            half_l * np.abs(rows_l[r]) + half_m * np.abs(rows_m[r])
+        )
+        np.maximum(worst, value + const[r], out=worst)
+    return worst
 
 
 def radius_squared(a2: np.ndarray, b2: np.ndarray, c2: np.ndarray) -> np.ndarray:
@@ -199,12 +202,26 @@ def radius_squared(a2: np.ndarray, b2: np.ndarray, c2: np.ndarray) -> np.ndarray
 
 
 def limb_corner_points(
-    tunnel: Tunnel, wall: int, lower: np.ndarray, upper: np.ndarray
+    tunnel: Tunnel, walls: np.ndarray, lower: np.ndarray, upper: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Planar x and y (N, 2) of the lower and upper end points of intervals on one wall."""
-    local = np.stack([lower, upper], axis=-1) - tunnel.offset[wall]
-    start, tangent = tunnel.start[wall], tunnel.tangent[wall]
-    return start[0] + local * tangent[0], start[1] + local * tangent[1]
+    """Planar x and y (N, 2) of the lower and upper end points of N intervals, interval i on
+    wall walls[i]: _corner_distances' arithmetic for one limb."""
+    local = np.stack([lower, upper], axis=-1) - tunnel.offset[walls][:, None]
+    start, tangent = tunnel.start[walls], tunnel.tangent[walls]
+    x = start[:, None, 0] + local * tangent[:, None, 0]
+    y = start[:, None, 1] + local * tangent[:, None, 1]
+    return x, y
+
+
+def corner_distances_of_points(
+    points_l: tuple[np.ndarray, np.ndarray], points_m: tuple[np.ndarray, np.ndarray]
+) -> np.ndarray:
+    """Squared distances (N, 2, 2) between the end points (limb_corner_points, (N, 2) each)
+    of limb l and of limb m: _corner_distances' block of that pair of limbs, same operations."""
+    (xl, yl), (xm, ym) = points_l, points_m
+    dx = xl[:, :, None] - xm[:, None, :]
+    dy = yl[:, :, None] - ym[:, None, :]
+    return dx * dx + dy * dy
 
 
 def _corner_distances(
@@ -227,18 +244,6 @@ def _corner_distances(
         return dx * dx + dy * dy
 
     return sq(0, 1), sq(0, 2), sq(1, 2)
-
-
-def corner_distance_table(
-    points_l: tuple[np.ndarray, np.ndarray], points_m: tuple[np.ndarray, np.ndarray]
-) -> np.ndarray:
-    """Squared distances (P, Q, 2, 2) between the end points (limb_corner_points) of P cells
-    of limb l and Q cells of limb m: entry [i, j] is _corner_distances' (2, 2) block of that
-    pair of limbs for any box with cells i and j, computed with the same operations."""
-    (xl, yl), (xm, ym) = points_l, points_m
-    dx = xl[:, None, :, None] - xm[None, :, None, :]
-    dy = yl[:, None, :, None] - ym[None, :, None, :]
-    return dx * dx + dy * dy
 
 
 def worst_radius_squared(d01: np.ndarray, d02: np.ndarray, d12: np.ndarray) -> np.ndarray:

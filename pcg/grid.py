@@ -22,11 +22,11 @@ from .constraints import (
     REACH_NEVER,
     REACH_OPEN,
     CellConstraints,
-    box_reach_radius,
-    corner_distance_table,
+    corner_distances_of_points,
     limb_corner_points,
-    pair_margin_table,
+    pair_margin_values,
     reach_bound,
+    worst_radius_squared,
 )
 from .tunnel import Tunnel
 
@@ -112,32 +112,13 @@ def axis_grids(
     ]
 
 
-def _cells_by_wall(grid: AxisGrid) -> dict[int, np.ndarray]:
-    """Each wall's cells (ascending indices) of one axis."""
+def _cells_by_wall(grid: AxisGrid) -> tuple[np.ndarray, dict[int, int], dict[int, np.ndarray]]:
+    """One axis's cells ordered by wall (ascending within a wall), where each wall's run
+    starts in that order, and each wall's cells."""
     order = np.argsort(grid.wall, kind="stable")
     walls, first = np.unique(grid.wall[order], return_index=True)
-    return dict(zip(walls.tolist(), np.split(order, first[1:]), strict=True))
-
-
-def _member_table(
-    rows: np.ndarray,
-    c_l: int,
-    c_m: int,
-    ends_l: tuple[np.ndarray, np.ndarray],
-    ends_m: tuple[np.ndarray, np.ndarray],
-    margin: float,
-) -> np.ndarray:
-    """(P, Q) bool: a pair's rows (columns c_l, c_m of its limbs) hold with ``margin`` at every
-    corner of each product of a cell of limb l (lower, upper (P,)) and one of limb m (Q,):
-    the feasible sets' own test of their two pairs."""
-    (l_lo, l_hi), (m_lo, m_hi) = ends_l, ends_m
-    ok = np.ones((l_lo.size, m_lo.size), bool)
-    for r in rows:
-        # max(c lo, c hi) is one of the two products: by the sign of c, as rounding is monotone.
-        term_l = r[c_l] * (l_hi if r[c_l] > 0 else l_lo)
-        term_m = r[c_m] * (m_hi if r[c_m] > 0 else m_lo)
-        ok &= (term_l[:, None] + term_m[None, :]) + r[3] < -margin
-    return ok
+    cells = dict(zip(walls.tolist(), np.split(order, first[1:]), strict=True))
+    return order, dict(zip(walls.tolist(), first.tolist(), strict=True)), cells
 
 
 def _rows_cols(table: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -160,7 +141,7 @@ DENSE_TABLE_LIMIT = 20_000_000
 # Bits of a pair code (_PairCodes): bit p = pair p braced over the box by pair_margins' test
 # (limb p liftable, reach permitting); REACH_BITS[bound] = what the corner distances of the
 # pair's two limbs say of reach (a box's codes OR-ed give the bound of its longest distance);
-# MEMBER_BIT = the pair holds by the feasible sets' own test (_member_table).
+# MEMBER_BIT = the pair holds by the feasible sets' own test (_member_values).
 REACH_BITS = np.zeros(3, np.uint8)  # REACH_SURE: no bit
 REACH_BITS[REACH_OPEN], REACH_BITS[REACH_NEVER] = 8, 16
 MEMBER_BIT = 32
@@ -169,67 +150,153 @@ CODE_LIFTABLE = (_CODES[:, None] >> np.arange(3)[None, :] & 1).astype(bool)  # (
 _TWO_BRACED = CODE_LIFTABLE.sum(axis=1) >= 2
 CODE_KEPT = _TWO_BRACED & (_CODES < 8)  # reach for sure, two pairs braced
 CODE_EXACT = _TWO_BRACED & (_CODES >= 8) & (_CODES < 16)  # reach open, two pairs braced
-# Pair code tables kept during one enumeration, at most this many entries (bytes) in all.
-PAIR_CODE_CACHE_LIMIT = 50_000_000
+# Pair code entries (and exact radii) computed at once, to bound the temporaries.
+CHUNK = 1 << 19
+
+PAIRS_IN_ORDER = ((0, 1), (0, 2), (1, 2))  # limbs l < m of pairs 2, 1, 0
+PairKey = tuple[int, int, int, int, bytes]  # limbs l < m, their walls, the pair's rows
+
+
+def _member_values(
+    rows_l: np.ndarray,
+    rows_m: np.ndarray,
+    const: np.ndarray,
+    ends_l: tuple[np.ndarray, np.ndarray],
+    ends_m: tuple[np.ndarray, np.ndarray],
+    margin: float,
+) -> np.ndarray:
+    """(N,) bool: a pair's rows (coefficients (4, N) on limbs l and m, constant) hold with
+    ``margin`` at every corner of the intervals ends_l, ends_m ((N,) lower and upper each):
+    the feasible sets' own test of their two pairs, as they have always made it."""
+    (l_lo, l_hi), (m_lo, m_hi) = ends_l, ends_m
+    ok = np.ones(l_lo.shape, bool)
+    for r in range(4):
+        # max(c lo, c hi) is one of the two products: by the sign of c, rounding being monotone.
+        term_l = rows_l[r] * np.where(rows_l[r] > 0, l_hi, l_lo)
+        term_m = rows_m[r] * np.where(rows_m[r] > 0, m_hi, m_lo)
+        ok &= term_l + term_m + const[r] < -margin
+    return ok
 
 
 class _PairCodes:
-    """Code tables of one enumeration's pairs: for limbs (l, m) (l < m) on walls (w_l, w_m),
-    the code of every cell of wall w_l on axis l with every cell of wall w_m on axis m, in the
-    order of _cells_by_wall. Wall triples (and their sets) sharing a wall pair share its table."""
+    """Code tables of one enumeration's pairs. For limbs l < m on walls w_l, w_m (and the
+    pair's rows), a table of the codes of cells of wall w_l on axis l against cells of wall w_m
+    on axis m (positions in _cells_by_wall's lists, over the span the sets ask for). Wall
+    triples and sets sharing a wall pair share its table; all tables are computed together
+    (build), so each costs its entries, not a round of numpy calls."""
 
     def __init__(
         self,
         tunnel: Tunnel,
         grids: list[AxisGrid],
-        by_wall: list[dict[int, np.ndarray]],
+        by_wall: list[tuple[np.ndarray, dict[int, int], dict[int, np.ndarray]]],
         radius: float,
         margin: float,
     ) -> None:
-        self.tunnel, self.grids, self.by_wall = tunnel, grids, by_wall
+        self.grids, self.by_wall = grids, by_wall
         self.limit, self.margin = radius * (1 - REACH_MARGIN), margin
-        self.tables: dict[tuple[int, int, int, int, bytes], np.ndarray] = {}
-        self.entries = 0
+        # Per cell, numbered over the three axes (axis * cells_per_axis + cell): its interval
+        # and its end points (x[end], y[end]); each axis's cells in _cells_by_wall's order.
+        self.cells_per_axis = n = grids[0].lower.size
+        self.lower = np.concatenate([g.lower for g in grids])
+        self.upper = np.concatenate([g.upper for g in grids])
+        x, y = limb_corner_points(
+            tunnel, np.concatenate([g.wall for g in grids]), self.lower, self.upper
+        )
+        self.x, self.y = (x[:, 0].copy(), x[:, 1].copy()), (y[:, 0].copy(), y[:, 1].copy())
+        self.order = np.concatenate([b[0] + axis * n for axis, b in enumerate(by_wall)])
+        self.spans: dict[PairKey, list[int]] = {}
+        self.rows: dict[PairKey, np.ndarray] = {}
+        self.tables: dict[PairKey, tuple[np.ndarray, int, int]] = {}
 
-    def table(self, cell: CellConstraints, pair: int) -> np.ndarray:
-        l, m = PAIR_LIMBS[pair]
-        w_l, w_m = cell.walls[l], cell.walls[m]
-        rows = cell.pairs[pair]
-        key = (l, m, w_l, w_m, rows.tobytes())
-        table = self.tables.get(key)
-        if table is None:
-            ends_l, ends_m = self._ends(l, w_l), self._ends(m, w_m)
-            braced = pair_margin_table(cell, pair, *ends_l, *ends_m) < -self.margin
-            member = _member_table(rows, l, m, ends_l, ends_m, self.margin)
-            d = corner_distance_table(
-                limb_corner_points(self.tunnel, w_l, *ends_l),
-                limb_corner_points(self.tunnel, w_m, *ends_m),
-            )
-            longest = np.maximum(
-                np.maximum(d[..., 0, 0], d[..., 0, 1]), np.maximum(d[..., 1, 0], d[..., 1, 1])
-            )
-            bound = reach_bound(longest, self.limit)
-            table = (braced.astype(np.uint8) << pair) | REACH_BITS[bound]
-            table |= member.astype(np.uint8) * np.uint8(MEMBER_BIT)
-            if self.entries + table.size > PAIR_CODE_CACHE_LIMIT:
-                self.tables.clear()
-                self.entries = 0
-            self.tables[key] = table
-            self.entries += table.size
-        return table
+    @staticmethod
+    def key(cell: CellConstraints, l: int, m: int) -> PairKey:
+        pair = PAIR_LIMBS.index((l, m))
+        return l, m, cell.walls[l], cell.walls[m], cell.pairs[pair].tobytes()
+
+    def request(self, cell: CellConstraints, l: int, m: int, pos_l, pos_m) -> None:
+        """Ask for the table of limbs l < m over (sorted) positions pos_l x pos_m."""
+        key = self.key(cell, l, m)
+        span = self.spans.get(key)
+        if span is None:
+            self.spans[key] = [int(pos_l[0]), int(pos_l[-1]), int(pos_m[0]), int(pos_m[-1])]
+            self.rows[key] = cell.pairs[PAIR_LIMBS.index((l, m))]
+        else:
+            span[0], span[1] = min(span[0], int(pos_l[0])), max(span[1], int(pos_l[-1]))
+            span[2], span[3] = min(span[2], int(pos_m[0])), max(span[3], int(pos_m[-1]))
+
+    def build(self) -> None:
+        keys = list(self.spans)
+        shapes = [(s[1] - s[0] + 1, s[3] - s[2] + 1) for s in (self.spans[k] for k in keys)]
+        start = 0
+        while start < len(keys):
+            stop, entries = start, 0
+            while stop < len(keys) and (stop == start or entries < CHUNK):
+                entries += shapes[stop][0] * shapes[stop][1]
+                stop += 1
+            codes = self._codes(keys[start:stop], shapes[start:stop])
+            offset = 0
+            for key, shape in zip(keys[start:stop], shapes[start:stop], strict=True):
+                n = shape[0] * shape[1]
+                span = self.spans[key]
+                self.tables[key] = (codes[offset : offset + n].reshape(shape), span[0], span[2])
+                offset += n
+            start = stop
+
+    def _codes(self, keys: list[PairKey], shapes: list[tuple[int, int]]) -> np.ndarray:
+        """The codes of the tables of ``keys``, one after the other (row-major). Every
+        entry's arithmetic is elementwise on 1-D arrays, the same operations as
+        pair_margin_values, _member_values and corner_distances_of_points."""
+        sizes = np.array([r * c for r, c in shapes], np.int64)
+        ncols = np.array([c for _, c in shapes], np.int64)
+        kid = np.repeat(np.arange(len(keys)), sizes)
+        e = np.arange(int(sizes.sum()), dtype=np.int64) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+        ncol = ncols[kid]
+        row = e // ncol
+        col = e - row * ncol
+        del e, ncol
+        n = self.cells_per_axis
+        first_l = [k[0] * n + self.by_wall[k[0]][1][k[2]] + self.spans[k][0] for k in keys]
+        first_m = [k[1] * n + self.by_wall[k[1]][1][k[3]] + self.spans[k][2] for k in keys]
+        cl = self.order[np.array(first_l)[kid] + row]  # entries' cells, numbered over axes
+        cm = self.order[np.array(first_m)[kid] + col]
+        del row, col
+        rows = np.stack([self.rows[k] for k in keys])  # (K, 4, 4)
+        l_axis = np.array([k[0] for k in keys])
+        m_axis = np.array([k[1] for k in keys])
+        every = np.arange(len(keys))
+        rows_l = np.ascontiguousarray(rows[every, :, l_axis].T)[:, kid]  # (4, N)
+        rows_m = np.ascontiguousarray(rows[every, :, m_axis].T)[:, kid]
+        const = np.ascontiguousarray(rows[:, :, 3].T)[:, kid]
+        ends_l = (self.lower[cl], self.upper[cl])
+        ends_m = (self.lower[cm], self.upper[cm])
+        braced = pair_margin_values(rows_l, rows_m, const, *ends_l, *ends_m) < -self.margin
+        member = _member_values(rows_l, rows_m, const, ends_l, ends_m, self.margin)
+        del rows_l, rows_m, const, ends_l, ends_m
+        longest = np.zeros(cl.size)
+        for end_l in (0, 1):
+            for end_m in (0, 1):
+                dx = self.x[end_l][cl] - self.x[end_m][cm]
+                dy = self.y[end_l][cl] - self.y[end_m][cm]
+                np.maximum(longest, dx * dx + dy * dy, out=longest)
+        bit = (3 - l_axis - m_axis)[kid].astype(np.uint8)  # pair p excludes limb 3 - l - m
+        code = braced.astype(np.uint8) << bit
+        code |= REACH_BITS[reach_bound(longest, self.limit)]
+        code |= member.astype(np.uint8) * np.uint8(MEMBER_BIT)
+        return code
+
+    def table(self, cell: CellConstraints, l: int, m: int, pos_l, pos_m) -> np.ndarray:
+        """Codes (len(pos_l), len(pos_m)) of limbs l < m over positions (requested before)."""
+        table, r0, c0 = self.tables[self.key(cell, l, m)]
+        return _rows_cols(table, pos_l - r0, pos_m - c0)
 
     def member(self, cell: CellConstraints, limbs: tuple[int, int], pos: list[np.ndarray]):
         """(len(pos[i]), len(pos[j])) bool: the pair of ``limbs`` (i, j) holds by the sets'
         test over the cells at positions pos[i], pos[j] of their walls."""
         i, j = limbs
         l, m = min(i, j), max(i, j)
-        table = _rows_cols(self.table(cell, PAIR_LIMBS.index((l, m))), pos[l], pos[m])
-        ok = (table & MEMBER_BIT).astype(bool)
+        ok = (self.table(cell, l, m, pos[l], pos[m]) & MEMBER_BIT).astype(bool)
         return ok if i < j else ok.T
-
-    def _ends(self, axis: int, wall: int) -> tuple[np.ndarray, np.ndarray]:
-        cells = self.by_wall[axis][wall]
-        return self.grids[axis].lower[cells], self.grids[axis].upper[cells]
 
 
 # One feasible set of a wall triple: the set, its candidate cells per limb, their positions
@@ -244,27 +311,34 @@ def enumerate_boxes(
 
     Boxes come grouped by wall triple (in the order the sets first name it), each group in
     lexicographic order of its cell indices. A box is kept when it lets at least two limbs be
-    lifted; which ones is decided by _group_boxes exactly as box_liftable decides it."""
+    lifted; which ones is decided exactly as box_liftable decides it (_group_boxes)."""
     margin = EQUILIBRIUM_MARGIN * radius
     by_wall = [_cells_by_wall(g) for g in grids]
     codes = _PairCodes(tunnel, grids, by_wall, radius, margin)
-    groups: dict[tuple[int, int, int], list[Member]] = {}
-    total = 0
+    candidates: list[tuple[FeasibleSet, list[np.ndarray]]] = []
     for fset in sets:
-        o = fset.orientation
-        a, b = fset.liftable
         walls = fset.cell.walls
-        if any(walls[x] not in by_wall[x] for x in range(3)):
+        if any(walls[x] not in by_wall[x][2] for x in range(3)):
             continue
         pos = []
         for x in range(3):
-            c = by_wall[x][walls[x]]
+            c = by_wall[x][2][walls[x]]
             overlap = (grids[x].upper[c] >= fset.lower[x] - 1e-9) & (
                 grids[x].lower[c] <= fset.upper[x] + 1e-9
             )
             pos.append(np.flatnonzero(overlap))
         if any(q.size == 0 for q in pos):
             continue
+        candidates.append((fset, pos))
+        for l, m in PAIRS_IN_ORDER:
+            codes.request(fset.cell, l, m, pos[l], pos[m])
+    codes.build()
+    groups: dict[tuple[int, int, int], list[Member]] = {}
+    total = 0
+    for fset, pos in candidates:
+        o = fset.orientation
+        a, b = fset.liftable
+        walls = fset.cell.walls
         pair_a = codes.member(fset.cell, (o, a), pos)  # pair b: limbs o, a
         pair_b = codes.member(fset.cell, (o, b), pos)  # pair a: limbs o, b
         # Boxes of the set: a cell of limb o with a cell of limb a and one of limb b that both
@@ -275,33 +349,20 @@ def enumerate_boxes(
         total += count
         if total > 4 * max_boxes:
             return None
-        cand = [by_wall[x][walls[x]][pos[x]] for x in range(3)]
+        cand = [by_wall[x][2][walls[x]][pos[x]] for x in range(3)]
         groups.setdefault(walls, []).append((fset, cand, pos, pair_a, pair_b))
-    index_parts, lift_parts = [], []
-    kept = 0
+    del candidates
+    index_parts, code_parts = [], []
+    sure = 0
     for members in groups.values():
-        part = _group_boxes(tunnel, grids, codes, members, radius)
-        kept += part[0].shape[0]
-        if kept > max_boxes:
+        index, code = _group_boxes(codes, members)
+        sure += int(np.count_nonzero(CODE_KEPT[code]))
+        if sure > max_boxes:
             return None
-        index_parts.append(part[0])
-        lift_parts.append(part[1])
+        index_parts.append(index)
+        code_parts.append(code)
     del codes
-    index = np.concatenate(index_parts) if index_parts else np.empty((0, 3), np.int32)
-    wall = np.empty(index.shape, np.int32)
-    end = 0
-    for walls, rows in zip(groups, index_parts, strict=True):
-        wall[end : end + rows.shape[0]] = walls
-        end += rows.shape[0]
-    del index_parts, groups
-    liftable = np.concatenate(lift_parts) if lift_parts else np.empty((0, 3), bool)
-    del lift_parts
-    lower = np.empty(index.shape)
-    upper = np.empty(index.shape)
-    for x in range(3):
-        lower[:, x] = grids[x].lower[index[:, x]]
-        upper[:, x] = grids[x].upper[index[:, x]]
-    return GridBoxes(index, lower, upper, liftable, wall)
+    return _kept_boxes(tunnel, grids, list(groups), index_parts, code_parts, radius, max_boxes)
 
 
 def _inside(member: Member) -> np.ndarray:
@@ -321,59 +382,119 @@ def _group_cells(members: list[Member]) -> tuple[list[np.ndarray], list[np.ndarr
     return cells, pos
 
 
-def _group_local_indices(members: list[Member], cells: list[np.ndarray]) -> tuple[np.ndarray, ...]:
-    """Positions in ``cells`` (3 arrays of K) of the distinct boxes of one wall triple's sets,
-    in lexicographic order (of positions, so of cell indices too)."""
+def _group_table(members: list[Member], cells: list[np.ndarray]) -> np.ndarray | None:
+    """Dense (len(cells[0]), len(cells[1]), len(cells[2])) bool table of the boxes of one
+    wall triple's sets; None when that table would be too large."""
     if len(members) == 1:
-        return tuple(np.nonzero(_inside(members[0])))
+        return _inside(members[0])
     shape = tuple(c.size for c in cells)
-    positions = [[np.searchsorted(cells[x], m[1][x]) for x in range(3)] for m in members]
-    if int(np.prod(shape)) <= DENSE_TABLE_LIMIT:
-        table = np.zeros(shape, bool)
-        for pos, member in zip(positions, members, strict=True):
-            table[np.ix_(*pos)] |= _inside(member)
-        return tuple(np.nonzero(table))
+    if int(np.prod(shape)) > DENSE_TABLE_LIMIT:
+        return None
+    table = np.zeros(shape, bool)
+    for member in members:
+        pos = [np.searchsorted(cells[x], member[1][x]) for x in range(3)]
+        table[np.ix_(*pos)] |= _inside(member)
+    return table
+
+
+def _group_sorted_indices(members: list[Member], cells: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+    """Positions in ``cells`` (3 arrays of K) of the distinct boxes of one wall triple's sets,
+    in lexicographic order, by sorting keys (for groups too large for _group_table)."""
+    shape = tuple(c.size for c in cells)
     parts = []
-    for pos, member in zip(positions, members, strict=True):
+    for member in members:
+        pos = [np.searchsorted(cells[x], member[1][x]) for x in range(3)]
         i0, i1, i2 = np.nonzero(_inside(member))
         parts.append((pos[0][i0] * np.int64(shape[1]) + pos[1][i1]) * shape[2] + pos[2][i2])
     keys = np.unique(np.concatenate(parts))
     return keys // (shape[1] * shape[2]), keys // shape[2] % shape[1], keys % shape[2]
 
 
-def _group_boxes(
-    tunnel: Tunnel,
-    grids: list[AxisGrid],
-    codes: _PairCodes,
-    members: list[Member],
-    radius: float,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Cell indices (K, 3) int32 and liftable limbs (K, 3) of one wall triple's boxes that let
-    two limbs be lifted.
+CODE_MAYBE = CODE_KEPT | CODE_EXACT
 
-    A box's liftable limbs are box_liftable(tunnel, cell, radius, lower, upper), decided float
-    for float from tables over pairs of cells instead of per-box arithmetic: pair p's margin
-    over a box depends only on the cells of its two limbs (pair_margin_table gives
-    pair_margins' very value), and so do the squared distances between those two limbs' corner
-    points (corner_distance_table). boxes_within_reach's shortcut looks at the longest of the
-    box's 12 corner distances, the largest of its three pairs' longest, so its outcome is the
-    worst of the pairs' reach_bound; the boxes it leaves open get box_reach_radius, as there.
-    A box dropped anyway (fewer than two pairs braced) needs no exact radius."""
+
+def _group_boxes(codes: _PairCodes, members: list[Member]) -> tuple[np.ndarray, np.ndarray]:
+    """Cell indices (K, 3) int32 and codes (K,) of one wall triple's boxes that may let two
+    limbs be lifted (CODE_KEPT: they do; CODE_EXACT: if the exact radius permits), in
+    lexicographic order.
+
+    A box's code is the OR of its three pairs' codes: pair p's margin over a box depends only
+    on the cells of its two limbs (pair_margin_values gives pair_margins' very value), and so
+    do the squared distances between those two limbs' corner points. boxes_within_reach's
+    shortcut looks at the longest of the box's 12 corner distances, the largest of its three
+    pairs' longest, so its outcome is the worst of the pairs' reach_bound."""
     cell = members[0][0].cell
     cells, on_wall = _group_cells(members)
-    local = _group_local_indices(members, cells)
-    code = np.zeros(local[0].size, np.uint8)
-    for p, (l, m) in enumerate(PAIR_LIMBS):
-        table = _rows_cols(codes.table(cell, p), on_wall[l], on_wall[m])
-        code |= table[local[l], local[m]]
+    t01, t02, t12 = (codes.table(cell, l, m, on_wall[l], on_wall[m]) for l, m in PAIRS_IN_ORDER)
+    inside = _group_table(members, cells)
+    if inside is not None:
+        # Codes of every box of the table (one byte each) instead of a lookup per box.
+        every = t01[:, :, None] | t02[:, None, :] | t12[None, :, :]
+        inside &= CODE_MAYBE[every]
+        local = np.nonzero(inside)
+        code = every[inside]
+    else:
+        local = _group_sorted_indices(members, cells)
+        code = t01[local[0], local[1]] | t02[local[0], local[2]] | t12[local[1], local[2]]
+        maybe = CODE_MAYBE[code]
+        local, code = tuple(q[maybe] for q in local), code[maybe]
+    index = np.empty((code.size, 3), np.int32)
+    for x in range(3):
+        index[:, x] = cells[x][local[x]]
+    return index, code
+
+
+def _kept_boxes(
+    tunnel: Tunnel,
+    grids: list[AxisGrid],
+    walls: list[tuple[int, int, int]],
+    index_parts: list[np.ndarray],
+    code_parts: list[np.ndarray],
+    radius: float,
+    max_boxes: int,
+) -> GridBoxes | None:
+    """The GridBoxes of the groups' boxes that let two limbs be lifted: the CODE_EXACT ones
+    get box_reach_radius's exact radius (same corner points and operations, all groups at
+    once)."""
+    counts = np.array([part.shape[0] for part in index_parts], np.int64)
+    index = np.concatenate(index_parts) if index_parts else np.empty((0, 3), np.int32)
+    del index_parts
+    code = np.concatenate(code_parts) if code_parts else np.empty(0, np.uint8)
+    del code_parts
     keep = CODE_KEPT[code]
     exact = np.flatnonzero(CODE_EXACT[code])
-    if exact.size:
-        chosen = [cells[x][local[x][exact]] for x in range(3)]
-        lo = np.stack([grids[x].lower[chosen[x]] for x in range(3)], axis=1)
-        hi = np.stack([grids[x].upper[chosen[x]] for x in range(3)], axis=1)
-        keep[exact] = box_reach_radius(tunnel, cell.walls, lo, hi) <= radius * (1 - REACH_MARGIN)
-    index = np.empty((int(np.count_nonzero(keep)), 3), np.int32)
+    limit = radius * (1 - REACH_MARGIN)
+    points = [limb_corner_points(tunnel, g.wall, g.lower, g.upper) for g in grids]
+    for c0 in range(0, exact.size, CHUNK):
+        rows = exact[c0 : c0 + CHUNK]
+        corner = [(points[x][0][index[rows, x]], points[x][1][index[rows, x]]) for x in range(3)]
+        d01 = corner_distances_of_points(corner[0], corner[1])
+        d02 = corner_distances_of_points(corner[0], corner[2])
+        d12 = corner_distances_of_points(corner[1], corner[2])
+        keep[rows] = np.sqrt(worst_radius_squared(d01, d02, d12)) <= limit
+    dropped = exact[~keep[exact]]
+    if index.shape[0] - dropped.size > max_boxes:
+        return None
+    group_kept = counts - np.bincount(
+        np.searchsorted(np.cumsum(counts), dropped, side="right"), minlength=counts.size
+    )
+    if dropped.size:
+        index, code = index[keep], code[keep]
+    del keep, exact, dropped
+    liftable = np.empty(index.shape, bool)
     for x in range(3):
-        index[:, x] = cells[x][local[x][keep]]
-    return index, CODE_LIFTABLE[code[keep]]
+        liftable[:, x] = code >> x & 1
+    del code
+    wall = np.empty(index.shape, np.int32)
+    end = 0
+    for triple, n in zip(walls, group_kept.tolist(), strict=True):
+        wall[end : end + n] = triple
+        end += n
+    # One gather per array, through cell numbers over the three axes.
+    n_cells = grids[0].lower.size
+    flat = index.astype(np.intp)
+    flat += np.arange(3) * n_cells
+    lower = np.take(np.concatenate([g.lower for g in grids]), flat.ravel()).reshape(flat.shape)
+    upper = np.take(np.concatenate([g.upper for g in grids]), flat.ravel()).reshape(flat.shape)
+    del flat
+    return GridBoxes(index, lower, upper, liftable, wall)
