@@ -62,6 +62,9 @@ def plan_auto(planning: Planning, problem: PlanInput, persist: bool = False) -> 
     # Phase A lets thin sets hold boxes below the tolerance (widening usually restores it);
     # phase B insists on the tolerance when phase A's widened gait falls short of it.
     # A retry (persist) accepts phase A's gait: it exists because the tolerance was lowered.
+    # Phase B enumerates its own grid rather than reuse phase A's: its floor coarsens the cells
+    # of sets thinner than twice the floor (_needs), so its grid differs (8.0 against 8.6
+    # million boxes on the 600-wall tunnel) and searching A's boxes would change its gaits.
     phases = [tolerance * FALLBACK_TOLERANCE_FACTOR] + ([] if persist else [tolerance])
     fallback: _Attempt | None = None
     attempt = _Attempt()
@@ -241,6 +244,10 @@ def _refine(
             if h <= floor:
                 break
         # The next level is enumerated without this one's arrays but those kept in best/last.
+        # Those are kept, not built again if chosen: every level halves every cell (about 8x
+        # the boxes), so they add about 1/8 to the next level's peak, and a level without a
+        # gait is returned exactly when the next one is refused (building it again would cost
+        # a whole enumeration each time, e.g. in every retry with finer tolerances).
         del boxes, search
         scale /= 2
     return best if best is not None else last
