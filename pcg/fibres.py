@@ -51,8 +51,16 @@ def _fibre_ids(boxes: GridBoxes, axis: int, members: np.ndarray) -> np.ndarray:
             rank -= 1
             ids[members] = rank[keys]
         else:
-            _, inverse = np.unique(keys, return_inverse=True)
-            ids[members] = inverse.ravel()
+            # np.unique's inverse, in int32 and with fewer (M,) temporaries.
+            order = np.argsort(keys)
+            keys = keys[order]
+            new = np.empty(keys.size, bool)
+            new[0] = True
+            np.not_equal(keys[1:], keys[:-1], out=new[1:])
+            del keys
+            rank = np.cumsum(new, dtype=BOX_DTYPE)
+            rank -= 1
+            ids[np.flatnonzero(members)[order]] = rank
     return ids
 
 
