@@ -6,7 +6,8 @@ The baseline is ``git archive REV`` (default 325708b, the tree the issue measure
 temporary directory and run with the same venv (PYTHONPATH and working directory point at it),
 so both columns come from the same run on the same, shared machine: compare their ratios.
 Every case runs in its own process; in-process cases first plan the small ``straight`` example
-untimed (imports, compiled programs), so they time a warm process. The 600-wall tunnel runs in
+untimed (imports, compiled programs), so they time a warm process; winding60 is timed in one
+process and, as the command line plans it, with its cells on forked workers. The 600-wall tunnel runs in
 a child process whose ``ru_maxrss`` is its peak memory; its baseline is the issue's quoted figure
 (69 s, 9.4 GB) unless ``--long-baseline`` measures it (it needs about 10 GB of memory).
 """
@@ -58,7 +59,13 @@ def _tunnel_request(segments: int) -> dict[str, Any]:
     return dict(doc)
 
 
+# Cases planned as the command line plans them (service.local_fanout: the cells on forked
+# workers when the tunnel pays for it), beside the single-process case of the same example.
+WITH_WORKERS = "+workers"
+
+
 def _request(case: str) -> dict[str, Any]:
+    case = case.removesuffix(WITH_WORKERS)
     if case in ("paper", "winding60", "winding30"):
         doc = json.loads((ROOT / "pcg" / "examples" / f"{case}.json").read_text())
         return {**doc, "cubes_per_cell": "auto"}
@@ -67,7 +74,9 @@ def _request(case: str) -> dict[str, Any]:
     raise ValueError(case)
 
 
-def _plan_once(doc: dict[str, Any], max_grid_boxes: int | None = None) -> Any:
+def _plan_once(
+    doc: dict[str, Any], max_grid_boxes: int | None = None, workers: bool = False
+) -> Any:
     import dataclasses
 
     import pcg
@@ -79,6 +88,10 @@ def _plan_once(doc: dict[str, Any], max_grid_boxes: int | None = None) -> Any:
     if max_grid_boxes is not None:
         options = dataclasses.replace(problem.options, max_grid_boxes=max_grid_boxes)
         problem = dataclasses.replace(problem, options=options)
+    if workers:
+        from service.local_fanout import plan_locally
+
+        return plan_locally(problem)
     return pcg.plan(problem)
 
 
@@ -91,7 +104,7 @@ def child(case: str, repeat: int) -> None:
     seconds, exchanges, stages = [], None, {}
     for _ in range(repeat):
         t0 = time.perf_counter()
-        out = _plan_once(doc, limit)
+        out = _plan_once(doc, limit, case.endswith(WITH_WORKERS))
         seconds.append(time.perf_counter() - t0)
         exchanges = out.exchanges if out.status == "found" else out.status
         stages = dict(out.stats.seconds)
@@ -275,11 +288,16 @@ def main() -> int:
                 )
             )
         inproc: dict[str, dict[str, dict[str, Any]]] = {}
-        for case in ("paper", "winding60", "winding30"):
+        for case in ("paper", "winding60", "winding60" + WITH_WORKERS, "winding30"):
             inproc[case] = {
                 name: _run_child(tree, case, args.repeat, 1800) for name, tree in trees.items()
             }
-        targets = {"paper": "<= 0.4 s", "winding60": "<= 1.5 s", "winding30": "<= 2 s"}
+        targets = {
+            "paper": "<= 0.4 s",
+            "winding60": "<= 1.5 s",
+            "winding60" + WITH_WORKERS: "<= 1.5 s",
+            "winding30": "<= 2 s",
+        }
         for case, result in inproc.items():
             cells = []
             for name in trees:
@@ -292,7 +310,9 @@ def main() -> int:
                     rest = r["stages"]["total"] - r["stages"]["certify"]
                     cell += f", {rest:.2f} s without certify"
                 cells.append(cell)
-            label = f"{case}, auto, in-process"
+            label = f"{case.removesuffix(WITH_WORKERS)}, auto, in-process" + (
+                ", default workers (forked cells)" if case.endswith(WITH_WORKERS) else ""
+            )
             rows.append((label, cells[0], cells[1], targets[case]))
         if not args.no_long:
             new = _run_child(ROOT, "tunnel600", 1, 3600)
