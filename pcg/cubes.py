@@ -204,16 +204,15 @@ def _largest_cube(data: _ProgramData, max_iter: int | None) -> tuple[np.ndarray,
 _N = 6 + 16 + 2
 _C, _H, _Z, _U, _T = np.arange(3), 3 + np.arange(3), 6, 22, 23
 _LINEAR, _SOC = 17, 3 * 8 * 3
-_CUBE_CONES = (
-    [("nonneg", _LINEAR, 0.0)]
-    + [("soc", 3, 0.0)] * 24
-    + [
-        ("pow", 3, 0.5),
-        ("pow", 3, 2.0 / 3.0),
-    ]
-)
+_CUBE_CONES = [
+    ("nonneg", _LINEAR, 0.0),
+    *[("soc", 3, 0.0)] * 24,
+    ("pow", 3, 0.5),
+    ("pow", 3, 2 / 3),
+]
 _CUBE_OBJECTIVE = -np.eye(_N)[_T]
-# Cone block q = 3 corner + limb starts at row _LINEAR + 3 q: (1 - margin, base - point + z).
+# Cone block q = 3 corner + limb starts at row _LINEAR + 3 q; its s = b - A x is
+# (1 - margin, point - z), point = base + (c + sign h / 2) tan the limb's corner foothold.
 _CORNER, _LIMB = np.divmod(np.arange(24), 3)
 _SOC_ROW = _LINEAR + 3 * np.arange(24)
 

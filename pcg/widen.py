@@ -125,8 +125,9 @@ def _friction_rows(
     coef.centre + |coef|.half + c0 <= -margin, in units of R (variables lo, hi of x)."""
     data, rows, cols, rhs = [], [], [], []
     row = 0
+    memo: dict = {}  # the wall pairs' rows, shared by many states
     for j in range(placement.shape[0]):
-        cell = cell_constraints(tunnel, walls[j], mu)
+        cell = cell_constraints(tunnel, walls[j], mu, memo)
         for pair in {int(limbs[j]), int(limbs[j + 1])}:
             for r in cell.pairs[pair]:
                 coef = r[:3] * radius
@@ -162,35 +163,34 @@ def _reach_rows(
     """Second-order cone rows, 3 per state, corner and limb: the corner point of limb l,
     (start_w + (s - offset_w) t_w) / R with s its interval's lo or hi (a variable, or fixed),
     lies within 1 - 1e-7 of the state's disc centre for that corner."""
-    data, rows, cols, rhs = [], [], [], []
-    row = 0
-    for j in range(placement.shape[0]):
-        on = list(walls[j])
-        for corner, signs in enumerate(CORNER_SIGNS):
-            z = 2 * n + 2 * (8 * j + corner)
-            for l in range(3):
-                tangent = tunnel.tangent[on[l]]
-                base = (tunnel.start[on[l]] - tunnel.offset[on[l]] * tangent) / radius
-                end = 0 if signs[l] < 0 else 1
-                p = placement[j, l]
-                # s = b - a x = (1 - 1e-7, point - z).
-                for axis in range(2):
-                    rows += [row + 1 + axis]
-                    cols += [z + axis]
-                    data += [1.0]
-                    if p >= 0:
-                        rows += [row + 1 + axis]
-                        cols += [p if end == 0 else n + p]
-                        data += [-tangent[axis]]
-                point = base if p >= 0 else base + tangent * fixed[j, l, end]
-                rhs.append([1.0 - 1e-7, *point])
-                row += 3
-    return SparseRows.of((row, size), data, rows, cols), np.array(rhs, float).reshape(-1)
+    k = placement.shape[0]
+    # One cone per (state j, corner, limb l), in that order: block b = 24 j + 3 corner + l.
+    j, corner, l = (x.ravel() for x in np.meshgrid(range(k), range(8), range(3), indexing="ij"))
+    on = np.asarray(walls, dtype=int).reshape(k, 3)[j, l]
+    tangent = tunnel.tangent[on]  # (B, 2)
+    base = (tunnel.start[on] - tunnel.offset[on][:, None] * tangent) / radius
+    end = (CORNER_SIGNS[corner, l] > 0).astype(int)  # the interval's lo (0) or hi (1)
+    p = placement[j, l]
+    moving = np.flatnonzero(p >= 0)
+    z = 2 * n + 2 * (8 * j + corner)
+    top = 3 * np.arange(len(j))
+    # s = b - a x = (1 - 1e-7, point - z): z with +1 on both axes, a placed end with -tangent.
+    placed = np.where(end == 0, p, n + p)[moving]  # the variable of a moving limb's end
+    rows = [top + 1, top + 2, top[moving] + 1, top[moving] + 2]
+    cols = [z, z + 1, placed, placed]
+    data = [np.ones(len(j)), np.ones(len(j)), -tangent[moving, 0], -tangent[moving, 1]]
+    point = np.where((p >= 0)[:, None], base, base + tangent * fixed[j, l, end][:, None])
+    rhs = np.concatenate([np.full((len(j), 1), 1.0 - 1e-7), point], axis=1)
+    matrix = SparseRows.of(
+        (3 * len(j), size), np.concatenate(data), np.concatenate(rows), np.concatenate(cols)
+    )
+    return matrix, rhs.reshape(-1)
 
 
 def _certified(tunnel, path: BoxPath, walls, mu, radius) -> bool:
+    memo: dict = {}
     for j in range(path.lower.shape[0]):
-        cell = cell_constraints(tunnel, walls[j], mu)
+        cell = cell_constraints(tunnel, walls[j], mu, memo)
         ok = box_liftable(tunnel, cell, radius, path.lower[j : j + 1], path.upper[j : j + 1])[0]
         if not (ok[path.limb[j]] and ok[path.limb[j + 1]]):
             return False

@@ -155,3 +155,53 @@ def test_shrunk_gaits_widen_back_to_the_plans_tolerance(name):
     n = len(placements(planned))
     assert log_width(widened) >= log_width(planned) - 1e-3 * n
     assert log_width(widened) > log_width(shrunk) + n * np.log(4)
+
+
+def _reach_rows_loop(tunnel, walls, placement, fixed, radius, n, size):
+    """pcg.widen's reach rows as it built them before, one cone at a time."""
+    from pcg.conic import SparseRows
+    from pcg.constraints import CORNER_SIGNS
+
+    data, rows, cols, rhs = [], [], [], []
+    row = 0
+    for j in range(placement.shape[0]):
+        on = list(walls[j])
+        for corner, signs in enumerate(CORNER_SIGNS):
+            z = 2 * n + 2 * (8 * j + corner)
+            for l in range(3):
+                tangent = tunnel.tangent[on[l]]
+                base = (tunnel.start[on[l]] - tunnel.offset[on[l]] * tangent) / radius
+                end = 0 if signs[l] < 0 else 1
+                p = placement[j, l]
+                for axis in range(2):
+                    rows += [row + 1 + axis]
+                    cols += [z + axis]
+                    data += [1.0]
+                    if p >= 0:
+                        rows += [row + 1 + axis]
+                        cols += [p if end == 0 else n + p]
+                        data += [-tangent[axis]]
+                point = base if p >= 0 else base + tangent * fixed[j, l, end]
+                rhs.append([1.0 - 1e-7, *point])
+                row += 3
+    return SparseRows.of((row, size), data, rows, cols), np.array(rhs, float).reshape(-1)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_reach_rows_are_the_cone_by_cone_rows(seed):
+    from pcg.conic import CscMatrix
+    from pcg.widen import _reach_rows
+
+    rng = np.random.default_rng(seed)
+    tunnel = tunnel_of(corridor(SMALL_BEND_CENTRE, SMALL_BEND_WIDTHS))
+    k, n = int(rng.integers(1, 12)), 7
+    walls = [tuple(int(w) for w in rng.integers(0, tunnel.n_walls, 3)) for _ in range(k)]
+    placement = np.where(rng.random((k, 3)) < 0.4, -1, rng.integers(0, n, (k, 3)))
+    fixed = rng.uniform(0, 5, (k, 3, 2))
+    size = 2 * n + 2 * k * 8 + n
+    ours = _reach_rows(tunnel, walls, placement, fixed, R, n, size)
+    theirs = _reach_rows_loop(tunnel, walls, placement, fixed, R, n, size)
+    a, b = CscMatrix.from_rows(ours[0]), CscMatrix.from_rows(theirs[0])
+    for x, y in ((a.data, b.data), (a.indices, b.indices), (a.indptr, b.indptr)):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(ours[1], theirs[1])
