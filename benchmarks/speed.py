@@ -7,9 +7,10 @@ temporary directory and run with the same venv (PYTHONPATH and working directory
 so both columns come from the same run on the same, shared machine: compare their ratios.
 Every case runs in its own process; in-process cases first plan the small ``straight`` example
 untimed (imports, compiled programs), so they time a warm process; winding60 is timed in one
-process and, as the command line plans it, with its cells on forked workers. The 600-wall tunnel runs in
-a child process whose ``ru_maxrss`` is its peak memory; its baseline is the issue's quoted figure
-(69 s, 9.4 GB) unless ``--long-baseline`` measures it (it needs about 10 GB of memory).
+process and, as the command line plans it, with its cells on forked workers. The 600-wall
+tunnel runs in a child process whose ``ru_maxrss`` is its peak memory; its baseline is the
+issue's quoted figure (69 s, 9.4 GB) unless ``--long-baseline`` measures it (it needs about
+10 GB of memory).
 """
 
 from __future__ import annotations
