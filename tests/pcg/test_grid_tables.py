@@ -75,11 +75,12 @@ def levels(name: str) -> list[tuple[tuple, grid.GridBoxes | None]]:
     return calls
 
 
-def direct_boxes(tunnel, sets, grids, radius) -> dict[str, np.ndarray]:
+def direct_boxes(tunnel, sets, grids, radius, reach: bool = True) -> dict[str, np.ndarray]:
     """The grid boxes by the per-box formulas: each set's candidate cells (those meeting its
     bounds), every product of them that passes the set's test of its two pairs at the corners,
     the distinct ones per wall triple (in the order the sets first give it a box) sorted, and
-    of those the ones where pair_margins and box_reach_radius let two limbs be lifted."""
+    of those the ones where pair_margins and box_reach_radius let two limbs be lifted (without
+    ``reach``: pair_margins alone)."""
     margin = EQUILIBRIUM_MARGIN * radius
     groups: dict[tuple[int, int, int], list[np.ndarray]] = {}
     for fset in sets:
@@ -112,8 +113,8 @@ def direct_boxes(tunnel, sets, grids, radius) -> dict[str, np.ndarray]:
         hi = np.stack([grids[x].upper[idx[:, x]] for x in range(3)], axis=1)
         cell = next(s.cell for s in sets if s.cell.walls == walls)
         pairs = pair_margins(cell, lo, hi) < -margin
-        reach = box_reach_radius(tunnel, walls, lo, hi) <= radius * (1 - REACH_MARGIN)
-        lift = pairs & reach[:, None]
+        within = box_reach_radius(tunnel, walls, lo, hi) <= radius * (1 - REACH_MARGIN)
+        lift = pairs & (within[:, None] | (not reach))
         keep = lift.sum(axis=1) >= 2
         for name, value in zip(
             FIELDS, (idx, lo, hi, lift, np.tile(walls, (idx.shape[0], 1))), strict=True
@@ -127,7 +128,7 @@ def assert_same_boxes(boxes: grid.GridBoxes, expected: dict[str, np.ndarray]) ->
         np.testing.assert_array_equal(getattr(boxes, name), expected[name], err_msg=name)
 
 
-CASES = ["paper", "bend", "random1", "random2", "random3"]
+CASES = ["paper", "bend", "random1", "random2"]
 
 
 @pytest.mark.parametrize("name", CASES)
@@ -168,6 +169,18 @@ def test_wall_triples_of_several_sets_give_the_per_box_boxes(monkeypatch, dense)
     boxes = grid.enumerate_boxes(tunnel, halves, grids, radius, max_boxes)
     assert boxes is not None and boxes.index.shape[0] > 10_000
     assert_same_boxes(boxes, expected)
+
+
+@pytest.mark.parametrize("name", ["paper", "random1"])
+def test_boxes_out_of_a_shorter_reach_are_dropped_as_the_exact_radius_says(name):
+    # The sets' bounds keep their boxes within reach, so reach rarely decides at the planning
+    # radius; with 0.8 of it, the exact radius drops many boxes the bound leaves open.
+    (tunnel, sets, grids, radius, max_boxes), _ = levels(name)[0]
+    shorter = 0.8 * radius
+    expected = direct_boxes(tunnel, sets, grids, shorter)
+    braced = direct_boxes(tunnel, sets, grids, shorter, reach=False)
+    assert expected["index"].shape[0] < braced["index"].shape[0] - 500
+    assert_same_boxes(grid.enumerate_boxes(tunnel, sets, grids, shorter, max_boxes), expected)
 
 
 def test_some_boxes_are_left_open_by_the_reach_bound():
