@@ -77,10 +77,11 @@ def worker_main(conn: Connection, parent_pid: int, config: WorkerConfig) -> None
 
 def warm_up() -> None:
     """Import what every task needs before the worker says it is ready, so the first job pays
-    no more than the others: the planner and its solvers (HiGHS, scipy.sparse), the
-    request and result models, the archive writer (mcap, protobuf)."""
+    no more than the others: the planner and its solvers (HiGHS, Clarabel; no scipy: pcg.conic
+    builds Clarabel's matrices itself), the request and result models, the archive writer
+    (mcap, protobuf)."""
+    import clarabel  # type: ignore[import-untyped]  # noqa: F401
     import highspy  # noqa: F401
-    import scipy.sparse  # noqa: F401
 
     import pcg.conic  # noqa: F401
     import pcg.pipeline  # noqa: F401
