@@ -472,7 +472,7 @@ def _kept_boxes(
         d02 = corner_distances_of_points(corner[0], corner[2])
         d12 = corner_distances_of_points(corner[1], corner[2])
         keep[rows] = np.sqrt(worst_radius_squared(d01, d02, d12)) <= limit
-    dropped = exact[~keep[exact]]
+    dropped = np.flatnonzero(~keep)
     if index.shape[0] - dropped.size > max_boxes:
         return None
     group_kept = counts - np.bincount(

@@ -174,7 +174,8 @@ def test_wall_triples_of_several_sets_give_the_per_box_boxes(monkeypatch, dense)
 @pytest.mark.parametrize("name", ["paper", "random1"])
 def test_boxes_out_of_a_shorter_reach_are_dropped_as_the_exact_radius_says(name):
     # The sets' bounds keep their boxes within reach, so reach rarely decides at the planning
-    # radius; with 0.8 of it, the exact radius drops many boxes the bound leaves open.
+    # radius; with 0.8 of it, the bound drops many boxes and (random1) the exact radius some
+    # that the bound leaves open (keeping those instead fails this test).
     (tunnel, sets, grids, radius, max_boxes), _ = levels(name)[0]
     shorter = 0.8 * radius
     expected = direct_boxes(tunnel, sets, grids, shorter)
