@@ -34,9 +34,8 @@ DEFAULT_BASELINE = "325708b"
 # Segments of the generated 600-wall winding tunnel (2 walls per segment), seed 0; the shipped
 # example winding30 is the same recipe with 15 segments.
 TUNNEL600_SEGMENTS = 300
-# Its grid at R/6 holds about 8.6 million boxes, above PlanOptions.max_grid_boxes (6 million,
-# not settable in a request): with the default the plan is "undecided" (the level is refused).
-LONG_MAX_GRID_BOXES = 20_000_000
+# Every case is planned with the default options: its grid at R/6 holds about 8.6 million
+# boxes, within PlanOptions.max_grid_boxes (10 million since it became a bound on memory).
 POLL_INTERVAL = 0.1  # seconds between two status requests of the service benchmark
 QUOTED = {  # the figures, used where the baseline is not measured
     "long_seconds": 69.0,
@@ -75,20 +74,13 @@ def _request(case: str) -> dict[str, Any]:
     raise ValueError(case)
 
 
-def _plan_once(
-    doc: dict[str, Any], max_grid_boxes: int | None = None, workers: bool = False
-) -> Any:
-    import dataclasses
-
+def _plan_once(doc: dict[str, Any], workers: bool = False) -> Any:
     import pcg
     from pcg.model import PlanOptions
     from schemas.convert import request_to_input
     from schemas.request import PlanRequest
 
     problem = request_to_input(PlanRequest.model_validate(doc), workers=PlanOptions().workers)
-    if max_grid_boxes is not None:
-        options = dataclasses.replace(problem.options, max_grid_boxes=max_grid_boxes)
-        problem = dataclasses.replace(problem, options=options)
     if workers:
         from service.local_fanout import plan_locally
 
@@ -101,11 +93,10 @@ def child(case: str, repeat: int) -> None:
     warm = json.loads((ROOT / "pcg" / "examples" / "straight.json").read_text())
     _plan_once({**warm, "cubes_per_cell": "auto"})
     doc = _request(case)
-    limit = LONG_MAX_GRID_BOXES if case == "tunnel600" else None
     seconds, exchanges, stages = [], None, {}
     for _ in range(repeat):
         t0 = time.perf_counter()
-        out = _plan_once(doc, limit, case.endswith(WITH_WORKERS))
+        out = _plan_once(doc, workers=case.endswith(WITH_WORKERS))
         seconds.append(time.perf_counter() - t0)
         exchanges = out.exchanges if out.status == "found" else out.status
         stages = dict(out.stats.seconds)
@@ -343,8 +334,7 @@ def main() -> int:
                 )
             rows.append(
                 (
-                    f"{2 * TUNNEL600_SEGMENTS}-wall tunnel, in-process, max_grid_boxes "
-                    f"{LONG_MAX_GRID_BOXES:,}",
+                    f"{2 * TUNNEL600_SEGMENTS}-wall tunnel, in-process, default options",
                     today,
                     cell,
                     "<= 120x paper, < 2048 MB",
