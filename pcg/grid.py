@@ -150,8 +150,8 @@ CODE_LIFTABLE = (_CODES[:, None] >> np.arange(3)[None, :] & 1).astype(bool)  # (
 _TWO_BRACED = CODE_LIFTABLE.sum(axis=1) >= 2
 CODE_KEPT = _TWO_BRACED & (_CODES < 8)  # reach for sure, two pairs braced
 CODE_EXACT = _TWO_BRACED & (_CODES >= 8) & (_CODES < 16)  # reach open, two pairs braced
-# Pair code entries (and exact radii) computed at once, to bound the temporaries.
-CHUNK = 1 << 19
+# Pair code entries (and exact radii) computed at once: temporaries that stay in cache.
+CHUNK = 1 << 15
 
 PAIRS_IN_ORDER = ((0, 1), (0, 2), (1, 2))  # limbs l < m of pairs 2, 1, 0
 PairKey = tuple[int, int, int, int, bytes]  # limbs l < m, their walls, the pair's rows
@@ -490,11 +490,11 @@ def _kept_boxes(
     for triple, n in zip(walls, group_kept.tolist(), strict=True):
         wall[end : end + n] = triple
         end += n
-    # One gather per array, through cell numbers over the three axes.
-    n_cells = grids[0].lower.size
-    flat = index.astype(np.intp)
-    flat += np.arange(3) * n_cells
-    lower = np.take(np.concatenate([g.lower for g in grids]), flat.ravel()).reshape(flat.shape)
-    upper = np.take(np.concatenate([g.upper for g in grids]), flat.ravel()).reshape(flat.shape)
-    del flat
+    lower = np.empty(index.shape)
+    upper = np.empty(index.shape)
+    for x in range(3):
+        column = index[:, x].astype(np.intp)  # contiguous: np.take is fastest on it
+        lower[:, x] = np.take(grids[x].lower, column)
+        upper[:, x] = np.take(grids[x].upper, column)
+        del column
     return GridBoxes(index, lower, upper, liftable, wall)
