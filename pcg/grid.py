@@ -141,15 +141,15 @@ DENSE_TABLE_LIMIT = 20_000_000
 # Bits of a pair code (_PairCodes): bit p = pair p braced over the box by pair_margins' test
 # (limb p liftable, reach permitting); REACH_BITS[bound] = what the corner distances of the
 # pair's two limbs say of reach (a box's codes OR-ed give the bound of its longest distance);
-# MEMBER_BIT = the pair holds by the feasible sets' own test (_member_values).
+# MEMBER_BIT << p = pair p holds by the feasible sets' own test (_member_values).
 REACH_BITS = np.zeros(3, np.uint8)  # REACH_SURE: no bit
 REACH_BITS[REACH_OPEN], REACH_BITS[REACH_NEVER] = 8, 16
 MEMBER_BIT = 32
-_CODES = np.arange(64) % 32
-CODE_LIFTABLE = (_CODES[:, None] >> np.arange(3)[None, :] & 1).astype(bool)  # (64, 3)
-_TWO_BRACED = CODE_LIFTABLE.sum(axis=1) >= 2
+_CODES = np.arange(256) % 32
+_TWO_BRACED = (_CODES & 1) + (_CODES >> 1 & 1) + (_CODES >> 2 & 1) >= 2
 CODE_KEPT = _TWO_BRACED & (_CODES < 8)  # reach for sure, two pairs braced
 CODE_EXACT = _TWO_BRACED & (_CODES >= 8) & (_CODES < 16)  # reach open, two pairs braced
+CODE_MAYBE = CODE_KEPT | CODE_EXACT
 # Pair code entries (and exact radii) computed at once: temporaries that stay in cache.
 CHUNK = 1 << 15
 
@@ -282,7 +282,7 @@ class _PairCodes:
         bit = (3 - l_axis - m_axis)[kid].astype(np.uint8)  # pair p excludes limb 3 - l - m
         code = braced.astype(np.uint8) << bit
         code |= REACH_BITS[reach_bound(longest, self.limit)]
-        code |= member.astype(np.uint8) * np.uint8(MEMBER_BIT)
+        code |= member.astype(np.uint8) << (bit + 5)  # MEMBER_BIT << p
         return code
 
     def table(self, cell: CellConstraints, l: int, m: int, pos_l, pos_m) -> np.ndarray:
@@ -290,33 +290,26 @@ class _PairCodes:
         table, r0, c0 = self.tables[self.key(cell, l, m)]
         return _rows_cols(table, pos_l - r0, pos_m - c0)
 
-    def member(self, cell: CellConstraints, limbs: tuple[int, int], pos: list[np.ndarray]):
-        """(len(pos[i]), len(pos[j])) bool: the pair of ``limbs`` (i, j) holds by the sets'
-        test over the cells at positions pos[i], pos[j] of their walls."""
-        i, j = limbs
-        l, m = min(i, j), max(i, j)
-        ok = (self.table(cell, l, m, pos[l], pos[m]) & MEMBER_BIT).astype(bool)
-        return ok if i < j else ok.T
 
-
-# One feasible set of a wall triple: the set, its candidate cells per limb, their positions
-# among their wall's cells, and the tables of its two pairs (limbs o, a and o, b) over them.
-Member = tuple[FeasibleSet, list[np.ndarray], list[np.ndarray], np.ndarray, np.ndarray]
+# One feasible set of a wall triple: its position in the sets, the set, and the positions of
+# its candidate cells (those meeting its bounds) among their wall's cells, per limb.
+Member = tuple[int, FeasibleSet, list[np.ndarray]]
 
 
 def enumerate_boxes(
     tunnel: Tunnel, sets: list[FeasibleSet], grids: list[AxisGrid], radius: float, max_boxes: int
 ) -> GridBoxes | None:
-    """All grid boxes lying in some gait-feasible set; None when more than ``max_boxes``.
+    """All grid boxes lying in some gait-feasible set; None when more than ``max_boxes`` (or
+    the sets hold more than 4 * max_boxes boxes in all).
 
-    Boxes come grouped by wall triple (in the order the sets first name it), each group in
-    lexicographic order of its cell indices. A box is kept when it lets at least two limbs be
-    lifted; which ones is decided exactly as box_liftable decides it (_group_boxes)."""
+    Boxes come grouped by wall triple (in the order the sets first give it a box), each group
+    in lexicographic order of its cell indices. A box is kept when it lets at least two limbs
+    be lifted; which ones is decided exactly as box_liftable decides it (_group_boxes)."""
     margin = EQUILIBRIUM_MARGIN * radius
     by_wall = [_cells_by_wall(g) for g in grids]
     codes = _PairCodes(tunnel, grids, by_wall, radius, margin)
-    candidates: list[tuple[FeasibleSet, list[np.ndarray]]] = []
-    for fset in sets:
+    groups: dict[tuple[int, int, int], list[Member]] = {}
+    for i, fset in enumerate(sets):
         walls = fset.cell.walls
         if any(walls[x] not in by_wall[x][2] for x in range(3)):
             continue
@@ -329,119 +322,106 @@ def enumerate_boxes(
             pos.append(np.flatnonzero(overlap))
         if any(q.size == 0 for q in pos):
             continue
-        candidates.append((fset, pos))
+        groups.setdefault(walls, []).append((i, fset, pos))
         for l, m in PAIRS_IN_ORDER:
             codes.request(fset.cell, l, m, pos[l], pos[m])
     codes.build()
-    groups: dict[tuple[int, int, int], list[Member]] = {}
-    total = 0
-    for fset, pos in candidates:
-        o = fset.orientation
-        a, b = fset.liftable
-        walls = fset.cell.walls
-        pair_a = codes.member(fset.cell, (o, a), pos)  # pair b: limbs o, a
-        pair_b = codes.member(fset.cell, (o, b), pos)  # pair a: limbs o, b
-        # Boxes of the set: a cell of limb o with a cell of limb a and one of limb b that both
-        # pair with it.
-        count = int(pair_a.sum(axis=1) @ pair_b.sum(axis=1))
-        if not count:
-            continue
-        total += count
-        if total > 4 * max_boxes:
-            return None
-        cand = [by_wall[x][2][walls[x]][pos[x]] for x in range(3)]
-        groups.setdefault(walls, []).append((fset, cand, pos, pair_a, pair_b))
-    del candidates
-    index_parts, code_parts = [], []
-    sure = 0
-    for members in groups.values():
-        index, code = _group_boxes(codes, members)
+    parts: list[tuple[int, tuple[int, int, int], np.ndarray, np.ndarray]] = []
+    total = sure = 0
+    for walls, members in groups.items():
+        index, code, counts = _group_boxes(codes, by_wall, members)
+        total += sum(counts)
         sure += int(np.count_nonzero(CODE_KEPT[code]))
-        if sure > max_boxes:
+        if total > 4 * max_boxes or sure > max_boxes:
             return None
-        index_parts.append(index)
-        code_parts.append(code)
-    del codes
-    return _kept_boxes(tunnel, grids, list(groups), index_parts, code_parts, radius, max_boxes)
+        given = [i for (i, _, _), n in zip(members, counts, strict=True) if n]
+        if given:
+            parts.append((min(given), walls, index, code))
+    del codes, groups
+    parts.sort(key=lambda part: part[0])  # the order in which sets first give a triple boxes
+    return _kept_boxes(
+        tunnel,
+        grids,
+        [part[1] for part in parts],
+        [part[2] for part in parts],
+        [part[3] for part in parts],
+        radius,
+        max_boxes,
+    )
 
 
-def _inside(member: Member) -> np.ndarray:
-    """The set's table over its candidate cells, axes in limb order 0, 1, 2."""
-    fset, _, _, pair_a, pair_b = member
-    o, (a, b) = fset.orientation, fset.liftable
-    return np.transpose(pair_a[:, :, None] & pair_b[:, None, :], np.argsort([o, a, b]))
-
-
-def _group_cells(members: list[Member]) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """The sorted cells per limb that some set of one wall triple may use, and their positions
-    among their wall's cells."""
-    if len(members) == 1:
-        return members[0][1], members[0][2]
-    pos = [np.unique(np.concatenate([m[2][x] for m in members])) for x in range(3)]
-    cells = [np.unique(np.concatenate([m[1][x] for m in members])) for x in range(3)]
-    return cells, pos
-
-
-def _group_table(members: list[Member], cells: list[np.ndarray]) -> np.ndarray | None:
-    """Dense (len(cells[0]), len(cells[1]), len(cells[2])) bool table of the boxes of one
-    wall triple's sets; None when that table would be too large."""
-    if len(members) == 1:
-        return _inside(members[0])
-    shape = tuple(c.size for c in cells)
-    if int(np.prod(shape)) > DENSE_TABLE_LIMIT:
-        return None
-    table = np.zeros(shape, bool)
-    for member in members:
-        pos = [np.searchsorted(cells[x], member[1][x]) for x in range(3)]
-        table[np.ix_(*pos)] |= _inside(member)
-    return table
-
-
-def _group_sorted_indices(members: list[Member], cells: list[np.ndarray]) -> tuple[np.ndarray, ...]:
-    """Positions in ``cells`` (3 arrays of K) of the distinct boxes of one wall triple's sets,
-    in lexicographic order, by sorting keys (for groups too large for _group_table)."""
-    shape = tuple(c.size for c in cells)
-    parts = []
-    for member in members:
-        pos = [np.searchsorted(cells[x], member[1][x]) for x in range(3)]
-        i0, i1, i2 = np.nonzero(_inside(member))
-        parts.append((pos[0][i0] * np.int64(shape[1]) + pos[1][i1]) * shape[2] + pos[2][i2])
-    keys = np.unique(np.concatenate(parts))
-    return keys // (shape[1] * shape[2]), keys // shape[2] % shape[1], keys % shape[2]
-
-
-CODE_MAYBE = CODE_KEPT | CODE_EXACT
-
-
-def _group_boxes(codes: _PairCodes, members: list[Member]) -> tuple[np.ndarray, np.ndarray]:
+def _group_boxes(
+    codes: _PairCodes, by_wall: list, members: list[Member]
+) -> tuple[np.ndarray, np.ndarray, list[int]]:
     """Cell indices (K, 3) int32 and codes (K,) of one wall triple's boxes that may let two
     limbs be lifted (CODE_KEPT: they do; CODE_EXACT: if the exact radius permits), in
-    lexicographic order.
+    lexicographic order, and how many boxes each set holds.
 
     A box's code is the OR of its three pairs' codes: pair p's margin over a box depends only
     on the cells of its two limbs (pair_margin_values gives pair_margins' very value), and so
-    do the squared distances between those two limbs' corner points. boxes_within_reach's
-    shortcut looks at the longest of the box's 12 corner distances, the largest of its three
-    pairs' longest, so its outcome is the worst of the pairs' reach_bound."""
-    cell = members[0][0].cell
-    cells, on_wall = _group_cells(members)
+    do the squared distances between those two limbs' corner points and the sets' own test of
+    the pair. boxes_within_reach's shortcut looks at the longest of the box's 12 corner
+    distances, the largest of its three pairs' longest, so its outcome is the worst of the
+    pairs' reach_bound. A set holds the boxes where both its pairs (those without its two
+    liftable limbs) pass the sets' test."""
+    cell = members[0][1].cell
+    if len(members) == 1:
+        on_wall = members[0][2]
+    else:
+        on_wall = [np.unique(np.concatenate([m[2][x] for m in members])) for x in range(3)]
+    cells = [by_wall[x][2][cell.walls[x]][on_wall[x]] for x in range(3)]
     t01, t02, t12 = (codes.table(cell, l, m, on_wall[l], on_wall[m]) for l, m in PAIRS_IN_ORDER)
-    inside = _group_table(members, cells)
-    if inside is not None:
-        # Codes of every box of the table (one byte each) instead of a lookup per box.
+    shape = (t01.shape[0], t01.shape[1], t02.shape[1])
+    counts = []
+    if len(members) == 1 or int(np.prod(shape)) <= DENSE_TABLE_LIMIT:
+        # Codes of every box of the wall triple's table (one byte each), no lookup per box.
         every = t01[:, :, None] | t02[:, None, :] | t12[None, :, :]
+        if len(members) == 1:
+            inside = _in_set(every, members[0][1])
+            counts.append(int(np.count_nonzero(inside)))
+        else:
+            inside = np.zeros(shape, bool)
+            for _, fset, pos in members:
+                at = np.ix_(*(np.searchsorted(on_wall[x], pos[x]) for x in range(3)))
+                held = _in_set(every[at], fset)
+                counts.append(int(np.count_nonzero(held)))
+                inside[at] |= held
         inside &= CODE_MAYBE[every]
         local = np.nonzero(inside)
         code = every[inside]
     else:
-        local = _group_sorted_indices(members, cells)
+        keys = []
+        for _, fset, pos in members:
+            where = [np.searchsorted(on_wall[x], pos[x]) for x in range(3)]
+            sub = [
+                _rows_cols(t, where[l], where[m])
+                for t, (l, m) in zip((t01, t02, t12), PAIRS_IN_ORDER, strict=True)
+            ]
+            held = _in_set(sub[0][:, :, None] | sub[1][:, None, :] | sub[2][None, :, :], fset)
+            counts.append(int(np.count_nonzero(held)))
+            i0, i1, i2 = np.nonzero(held)
+            row = where[0][i0] * np.int64(shape[1]) + where[1][i1]
+            keys.append(row * shape[2] + where[2][i2])
+        distinct = np.unique(np.concatenate(keys))
+        local = (
+            distinct // (shape[1] * shape[2]),
+            distinct // shape[2] % shape[1],
+            distinct % shape[2],
+        )
         code = t01[local[0], local[1]] | t02[local[0], local[2]] | t12[local[1], local[2]]
         maybe = CODE_MAYBE[code]
         local, code = tuple(q[maybe] for q in local), code[maybe]
     index = np.empty((code.size, 3), np.int32)
     for x in range(3):
         index[:, x] = cells[x][local[x]]
-    return index, code
+    return index, code, counts
+
+
+def _in_set(every: np.ndarray, fset: FeasibleSet) -> np.ndarray:
+    """Where both pairs of the set (those excluding its liftable limbs) pass the sets' test."""
+    a, b = fset.liftable
+    need = np.uint8((MEMBER_BIT << a) | (MEMBER_BIT << b))
+    return (every & need) == need
 
 
 def _kept_boxes(
