@@ -11,7 +11,8 @@ Beyond the paper (see the README's algorithm section):
   the thin sets, e.g. a limb braced at a corner); while start and target stay disconnected the
   whole grid is refined, and once more after the first success when affordable, keeping the
   shorter gait (again while it keeps shortening and stays affordable); refinement stops when it
-  no longer reaches new cells, with a diagnosis;
+  no longer reaches new cells, with a diagnosis, or when the next level would likely run past
+  the plan's time budget (pcg.gridclock: the rule), with the best gait so far;
 - the found gait's segments are then widened by one convex program over the whole gait
   (pcg.widen), so every footpad gets as much tolerance as the feasible sets allow.
 """
@@ -27,6 +28,7 @@ import numpy as np
 from .cells import FeasibleSet
 from .fibres import BOX_DTYPE, FibreSearch, fibre_path, search_fibres
 from .grid import AxisGrid, GridBoxes, axis_grids, enumerate_boxes
+from .gridclock import GridClock
 from .model import Boxes, GaitSearch, GraphRecord, PlanInput, ProgressCallback, Stats
 from .planning import Planning
 from .search import BoxPath
@@ -45,11 +47,16 @@ FALLBACK_TOLERANCE_FACTOR = 0.1
 Route = tuple[list[int], list[int]]
 
 
-def plan_auto(planning: Planning, problem: PlanInput, persist: bool = False) -> GaitSearch:
+def plan_auto(
+    planning: Planning, problem: PlanInput, persist: bool = False, clock: GridClock | None = None
+) -> GaitSearch:
     """Plan on refined grids. ``planning.set_cubes[i]`` holds set i's largest cube (p = 1) as
     (lower, upper) (1, 3) arrays. ``persist``: keep refining where no new cells are reached
     (the outer cover says S and T may still connect), up to the finest level and the box
-    limit."""
+    limit. ``clock``: the plan's time budget (None: no limit); a level it does not allow to
+    start (see pcg.gridclock) ends the refinement with the best gait so far, and
+    ``clock.stopped`` says so."""
+    clock = clock or GridClock()
     options = problem.options
     radius = float(problem.robot_radius)
     tolerance = options.min_segment_fraction * radius
@@ -69,9 +76,15 @@ def plan_auto(planning: Planning, problem: PlanInput, persist: bool = False) -> 
     fallback: _Attempt | None = None
     attempt = _Attempt()
     for floor in phases:
+        # Phase B may need phase A's level built again (when it ends without a better gait):
+        # that time is kept in reserve, and a phase B that cannot start leaves phase A's level
+        # as it is (not dropped, so not rebuilt).
+        reserve = fallback.seconds if fallback is not None else 0.0
+        if fallback is not None and not clock.allows(clock.first_level_estimate(), reserve):
+            break
         # The previous phase's level goes before this one enumerates (fallback keeps its gait).
         attempt = _Attempt()
-        attempt = _refine(levels, floor, stats, history, planning.report, persist)
+        attempt = _refine(levels, floor, stats, history, planning.report, clock, reserve, persist)
         if attempt.path is None:
             break
         if attempt.narrowest >= tolerance * (1 - 1e-6):
@@ -169,6 +182,7 @@ class _Attempt:
     stopped_by_size: bool = False
     scale: float = 1.0
     floor: float = 0.0
+    seconds: float = 0.0  # the level's enumeration, search and widening
 
     def without_level_data(self) -> _Attempt:
         return dataclasses.replace(self, boxes=None, search=None)
@@ -198,18 +212,24 @@ def _refine(
     stats: Stats,
     history: list[dict[str, object]],
     report: ProgressCallback,
+    clock: GridClock,
+    reserve: float = 0.0,
     persist: bool = False,
 ) -> _Attempt:
-    """Refine the grid until a gait is found (then once more if affordable) or refining stops
-    reaching new cells; return the best widened gait of this floor."""
+    """Refine the grid until a gait is found (then once more if affordable), refining stops
+    reaching new cells, or ``clock`` does not allow the next level (keeping ``reserve``
+    seconds); return the best widened gait of this floor."""
     best: _Attempt | None = None
     last = _Attempt()
     previous_reach = None
     scale = 1.0
+    estimate = clock.first_level_estimate()
     for _ in range(MAX_LEVELS):
+        if not clock.allows(estimate, reserve):
+            break
         h = levels.cell(scale, floor)
         report("cubes", min(0.95, len(history) / (2 * MAX_LEVELS)))
-        t0 = time.perf_counter()
+        t_level = t0 = time.perf_counter()
         grids, boxes = levels.enumerate(scale, floor)
         stats.seconds["cubes"] += time.perf_counter() - t0
         if boxes is None:
@@ -225,11 +245,19 @@ def _refine(
             {"cell": h, "floor": floor, "boxes": int(boxes.index.shape[0]), "exchanges": exchanges}
         )
         last = _Attempt(None, 0.0, boxes, search, h, scale=scale, floor=floor)
+        path: BoxPath | None = None
+        narrowest = 0.0
         if route is not None:
             t0 = time.perf_counter()
             path, narrowest = _widened(levels, boxes, grids, route, floor)
             stats.seconds["widen"] += time.perf_counter() - t0
+        seconds = time.perf_counter() - t_level
+        clock.level_done(seconds)
+        estimate = clock.next_level_estimate(seconds)
+        last.seconds = seconds
+        if path is not None:
             current = _Attempt(path, narrowest, boxes, search, h, scale=scale, floor=floor)
+            current.seconds = seconds
             if best is not None and best.path is not None and len(path.limb) >= len(best.path.limb):
                 break  # refining no longer shortens the gait
             best = current

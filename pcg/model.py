@@ -63,8 +63,12 @@ class PlanOptions:
         The outer cover refuses to refine past this many boxes (an estimate made from its cell
         pairs before it is built).
     time_budget : float or None
-        Seconds the whole plan may take (None: no limit); certification stops refining before
-        it would run past it.
+        Seconds the whole plan may take (None: no limit). The automatic mode does not start a
+        grid level, or a finer-tolerance retry, that would likely run past it (the rule is in
+        pcg.gridclock; ``stats.detail["grid_stopped"]`` says when it stopped one), and
+        certification stops refining before it would run past it. A plan stopped without a
+        gait or a proof is "undecided" with reason "time_budget"; one level may still overrun
+        the budget, as a level is not interrupted.
     max_states : int
         The literal mode's implicit search stops after this many states.
     solver_max_iter : int or None

@@ -17,6 +17,7 @@ from .cubes import cubes_as_boxes
 from .diagnosis import diagnose
 from .fanout import ChunkResult, chunked, expand, solve_triples
 from .gait import make_step, realise
+from .gridclock import GridClock
 from .model import (
     Boxes,
     Certificate,
@@ -119,11 +120,14 @@ def plan(
     stats.detail["solver_failures"] = sum(r.solver_failures for r in results)
     report("cells", 1.0)
     planning = Planning(tunnel, sets, set_cubes, ends, stats, report)
+    clock = GridClock.for_budget(problem.options.time_budget, t_start)
     cover = None
     if problem.options.certify != "off":
-        cover, found = _certify(planning, problem, t_start)
+        cover, found = _certify(planning, problem, t_start, clock)
     else:
-        found = _search(planning, problem)
+        found = _search(planning, problem, clock)
+    if problem.cubes_per_cell == "auto":
+        stats.detail["grid_stopped"] = "time_budget" if clock.stopped else None
     path, boxes, used_sets, graph = found.path, found.boxes, found.used_sets, found.graph
     certificate, proof, undecided = None, None, None
     status: Status
@@ -170,21 +174,24 @@ def plan(
     )
 
 
-def _search(planning: Planning, problem: PlanInput) -> GaitSearch:
+def _search(planning: Planning, problem: PlanInput, clock: GridClock) -> GaitSearch:
     if problem.cubes_per_cell == "auto":
-        return auto.plan_auto(planning, problem)
+        return auto.plan_auto(planning, problem, clock=clock)
     return _plan_literal(planning, problem)
 
 
 def _certify(
-    planning: Planning, problem: PlanInput, t_start: float
+    planning: Planning, problem: PlanInput, t_start: float, clock: GridClock
 ) -> tuple[CoverOutcome, GaitSearch]:
     """Search, then refine the outer cover for a bound (or a proof); in the automatic mode,
     while the cover still connects S and T but the grid found no gait, plan again with finer
     tolerances. Returns the cover and the last search result. The search runs here so that
     this function holds its only reference: a retry enumerates its levels after the previous
-    result's boxes are freed (a long tunnel's level is most of the plan's memory)."""
-    found = _search(planning, problem)
+    result's boxes are freed (a long tunnel's level is most of the plan's memory).
+    ``clock`` keeps the grid levels within the time budget; a retry starts only when it
+    allows the retry's first level (estimated at the plan's first level, see
+    pcg.gridclock)."""
+    found = _search(planning, problem, clock)
     options = problem.options
     tunnel, ends, stats = planning.tunnel, planning.ends, planning.stats
     bounded = CoverProblem(
@@ -224,7 +231,7 @@ def _certify(
         and cover.proof is None
         and problem.cubes_per_cell == "auto"
         and fraction > AUTO_FINEST_FRACTION * (1 + 1e-9)
-        and ((left := time_left()) is None or left > 0)
+        and clock.allows(clock.first_level_estimate())
     ):
         # The outer cover connects S and T: the gait may need finer footpads than asked for.
         fraction = max(AUTO_FINEST_FRACTION, fraction / 10)
@@ -232,7 +239,7 @@ def _certify(
             problem, options=dataclasses.replace(options, min_segment_fraction=fraction)
         )
         del found
-        found = auto.plan_auto(planning, finer, persist=True)
+        found = auto.plan_auto(planning, finer, persist=True, clock=clock)
         stats.detail["min_segment_fraction_used"] = fraction
         cover = refine(found.path, cover)
     stats.seconds["certify"] = cover.seconds
@@ -253,6 +260,14 @@ def _undecided(problem: PlanInput, stats: Stats, cover: CoverOutcome | None) -> 
     """Why there is neither a gait nor a proof, and what a larger budget would do."""
     bound = cover.lower_bound if cover is not None else None
     known = f" (lower bound {bound} exchanges)" if bound is not None else ""
+    if stats.detail.get("grid_stopped") == "time_budget":
+        return Undecided(
+            "time_budget",
+            bound,
+            "the automatic mode stopped refining its grid at the time budget of "
+            f"{problem.options.time_budget:g} s before it found a gait{known}; a longer time "
+            "limit may find one or prove that none exists",
+        )
     failures = stats.detail.get("solver_failures", 0)
     failures = failures if isinstance(failures, int) else 0
     if failures:

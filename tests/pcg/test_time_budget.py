@@ -1,0 +1,53 @@
+"""The automatic mode keeps ``time_budget``: a grid level (or a finer-tolerance retry) likely to
+run past it is not started, so a plan out of time ends "undecided" with reason "time_budget",
+or with the gait found so far, instead of running on until the job is killed.
+
+The paper example with a footpad tolerance of 0.3 R needs the whole refinement: without a
+budget it enumerates four grid levels in a finer-tolerance retry (about 3 s here); its first
+level alone takes a few hundredths of a second.
+"""
+
+from __future__ import annotations
+
+import pytest
+from support import assert_checked, run
+from tunnels import GAP, example
+
+# The budget is checked between levels, so one level (and the certification's cheapest level)
+# may run past it: far less than this, and far less than the whole refinement.
+SLACK_SECONDS = 1.0
+
+NEEDS_REFINEMENT = {**example("paper"), "cubes_per_cell": "auto", "min_segment_fraction": 0.3}
+
+
+@pytest.mark.parametrize("budget", [0.05, 0.5])
+def test_a_plan_out_of_time_stops_refining_and_says_so(budget: float) -> None:
+    output, result = run(NEEDS_REFINEMENT, time_budget=budget)
+    assert output.stats.seconds["total"] <= budget + SLACK_SECONDS
+    assert output.stats.detail["grid_stopped"] == "time_budget"
+    if result["status"] == "found":  # the coarse gait found before the time ran out
+        assert_checked(NEEDS_REFINEMENT, result)
+        assert result["certificate"] is not None
+    else:
+        assert result["status"] == "undecided"
+        assert result["undecided"]["reason"] == "time_budget"
+        assert "time budget of" in result["undecided"]["message"]
+
+
+def test_a_budget_spent_before_the_grid_still_gives_the_covers_proof() -> None:
+    output, result = run(GAP, time_budget=0.0)
+    assert output.stats.detail["grid_stopped"] == "time_budget"
+    assert output.stats.detail["grid_levels"] == []  # no level started
+    assert result["status"] == "no_path"
+    assert result["proof"]["kind"] == "disconnected"
+
+
+def test_a_generous_budget_changes_nothing() -> None:
+    output, result = run(NEEDS_REFINEMENT, time_budget=600.0)
+    reference_output, reference = run(NEEDS_REFINEMENT)
+    assert reference["status"] == "found"
+    assert output.stats.detail["grid_stopped"] is None
+    assert reference_output.stats.detail["grid_stopped"] is None
+    assert output.stats.detail["grid_levels"] == reference_output.stats.detail["grid_levels"]
+    assert result["steps"] == reference["steps"]
+    assert result["certificate"] == reference["certificate"]
