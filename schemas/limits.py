@@ -16,6 +16,7 @@ Importing this module loads neither FastAPI nor a solver.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from pcg.errors import InvalidRequest
@@ -40,6 +41,7 @@ __all__ = [
     "body_too_large",
     "check_body_size",
     "check_limits",
+    "check_time_budget",
     "plan_options",
 ]
 
@@ -98,6 +100,15 @@ def check_body_size(size: int, limits: RequestLimits) -> None:
     if limits.max_body_bytes is not None and size > limits.max_body_bytes:
         raise InvalidRequest(
             "request", f"{body_too_large(limits.max_body_bytes)}, got {size} bytes"
+        )
+
+
+def check_time_budget(seconds: float) -> None:
+    """Raise :class:`InvalidRequest` (field ``time_budget``) unless ``seconds`` is a positive,
+    finite plan time budget (``pcg plan --time-budget``)."""
+    if not (math.isfinite(seconds) and seconds > 0):
+        raise InvalidRequest(
+            "time_budget", f"must be a positive, finite number of seconds, got {seconds:g}"
         )
 
 

@@ -16,11 +16,13 @@ from service.cli.common import (
     EXIT_INVALID,
     EXIT_NO_PATH,
     EXIT_UNDECIDED,
+    TIME_BUDGET_HELP,
     WORKERS_HELP,
     Outcome,
     UsageError,
     fail,
     load_request,
+    parse_time_budget,
     plan_document,
     verdict,
 )
@@ -40,6 +42,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     c.add_argument("--junit", metavar="REPORT.xml", help="write a JUnit XML report")
     c.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
     c.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
+    c.add_argument("--time-budget", metavar="SECONDS", help=TIME_BUDGET_HELP)
     c.add_argument(
         "--undecided-ok",
         action="store_true",
@@ -59,6 +62,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         return fail(EXIT_INVALID, str(exc))
     try:
         margin = parse_margin_flag(args.margin)
+        time_budget = parse_time_budget(args.time_budget, bool(args.server))
     except UsageError as exc:
         return fail(EXIT_INVALID, str(exc))
     if margin is not None and args.server:
@@ -92,11 +96,15 @@ def cmd_check(args: argparse.Namespace) -> int:
                 [cad] * many,
                 [None] * many,
                 [margin] * many,
+                [time_budget] * many,
             )
             cases = _report(names, outcomes, line, count=True)
     else:
         with ProgressLine(show) as line:
-            planned = (check_one(n, args.workers, args.certify, cad, line, margin) for n in names)
+            planned = (
+                check_one(n, args.workers, args.certify, cad, line, margin, time_budget)
+                for n in names
+            )
             cases = _report(names, planned, line)
     if args.junit:
         Path(args.junit).write_bytes(junit_xml(cases, args.undecided_ok))
@@ -164,15 +172,18 @@ def check_one(
     cad: CadOptions | None = None,
     line: ProgressLine | None = None,
     margin: tuple[str, float] | None = None,
+    time_budget: float | None = None,
 ) -> Outcome:
     """Plan one design file for ``pcg check``; the outcome without the bulky pipeline output.
     ``cad`` says how to read a ``*.dxf`` design; ``line`` shows the planner's progress;
-    ``margin`` (field, amount) adds the margin probe of a traversable design."""
+    ``margin`` (field, amount) adds the margin probe of a traversable design;
+    ``time_budget`` replaces the default budget's seconds (not the margin probe's)."""
     if line is not None:
         line.relabel(name)
     try:
         document = load_request(name, None, cad)
-        outcome = plan_document(document, workers, certify, None if line is None else line.update)
+        progress = None if line is None else line.update
+        outcome = plan_document(document, workers, certify, progress, time_budget)
     except UsageError as exc:
         return Outcome(EXIT_INVALID, error=str(exc))
     outcome.request = outcome.output = None

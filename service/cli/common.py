@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -91,11 +92,12 @@ def plan_document(
     workers: int = 0,
     certify: str | None = None,
     progress: ProgressCallback | None = None,
+    time_budget: float | None = None,
 ) -> Outcome:
     """Validate and plan one request document (no files written) on ``workers`` processes
     (0: one per CPU, forked only for large tunnels: service.local_fanout); ``certify``
     overrides the request's field of that name; ``progress(stage, fraction)`` is called as
-    the planner's stages run."""
+    the planner's stages run; ``time_budget`` replaces the default budget's seconds."""
     from pcg.errors import PCGError
     from schemas.convert import output_to_result
     from service.failures import failure_message, is_invalid_request
@@ -103,7 +105,7 @@ def plan_document(
     started = time.perf_counter()
     try:
         fields = document if certify is None else {**document, "certify": certify}
-        problem = planner_input(fields, workers)
+        problem = planner_input(fields, workers, time_budget)
         # After the checks: an invalid request need not load the fork machinery (15 ms).
         from service.local_fanout import plan_locally
 
@@ -120,16 +122,22 @@ def plan_document(
     )
 
 
-def planner_input(document: dict[str, Any], workers: int = 0) -> PlanInput:
+def planner_input(
+    document: dict[str, Any], workers: int = 0, time_budget: float | None = None
+) -> PlanInput:
     """The planner's input for a request document under the service's limits
-    (schemas.limits), so the CLI refuses what POST /v1/jobs refuses, checked as the service's
-    precheck is, before any solver is loaded. Raises ValidationError or pcg.errors.PCGError."""
+    (schemas.limits; ``time_budget`` seconds instead of the default budget), so the CLI refuses
+    what POST /v1/jobs refuses, checked as the service's precheck is, before any solver is
+    loaded. Raises ValidationError or pcg.errors.PCGError."""
     from pcg.validate import validate
     from schemas.convert import request_to_input
     from schemas.limits import DEFAULT_LIMITS
     from schemas.request import PlanRequest
 
-    problem = request_to_input(PlanRequest.model_validate(document), DEFAULT_LIMITS, workers)
+    limits = DEFAULT_LIMITS
+    if time_budget is not None:
+        limits = dataclasses.replace(limits, time_budget=time_budget)
+    problem = request_to_input(PlanRequest.model_validate(document), limits, workers)
     validate(problem)
     return problem
 
@@ -171,6 +179,37 @@ WORKERS_HELP = (
     "processes (default 0: one per CPU; 1: this process only): plan solves a large tunnel's "
     "cells on them, check plans that many designs at once"
 )
+
+
+TIME_BUDGET_HELP = (
+    "seconds the plan may take (default: the service's budget, see Limits in docs/contract.md): "
+    "out of time, it answers undecided (time_budget) or the gait found so far; local only"
+)
+
+
+def parse_time_budget(text: str | None, remote: bool) -> float | None:
+    """The ``--time-budget`` flag's seconds (None: not given); raises UsageError naming the
+    flag for a value that is not a positive, finite number, or with ``--server``."""
+    if text is None:
+        return None
+    if remote:
+        raise UsageError(
+            "time_budget: --time-budget is not supported with --server (its job timeout sets "
+            "the budget)"
+        )
+    from pcg.errors import InvalidRequest
+    from schemas.limits import check_time_budget
+
+    try:
+        seconds = float(text)
+        check_time_budget(seconds)
+    except ValueError:
+        raise UsageError(
+            f"time_budget: --time-budget must be a number of seconds, got {text!r}"
+        ) from None
+    except InvalidRequest as exc:
+        raise UsageError(f"time_budget: --time-budget {exc.reason}") from None
+    return seconds
 
 
 CERTIFY_CHOICES = ("bound", "optimal", "off")

@@ -13,10 +13,12 @@ from service.cli.common import (
     CERTIFY_HELP,
     EXIT_FOUND,
     EXIT_INVALID,
+    TIME_BUDGET_HELP,
     WORKERS_HELP,
     UsageError,
     fail,
     load_request,
+    parse_time_budget,
     plan_document,
     verdict,
 )
@@ -40,6 +42,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--indent", type=int, default=None, help="pretty-print the JSON")
     p.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
     p.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
+    p.add_argument("--time-budget", metavar="SECONDS", help=TIME_BUDGET_HELP)
     p.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP)
     add_drawing_arguments(p)
     add_server_arguments(p)
@@ -48,6 +51,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 def cmd_plan(args: argparse.Namespace) -> int:
     try:
+        time_budget = parse_time_budget(args.time_budget, bool(args.server))
         document = load_request(args.request, args.example, drawing_options(args))
     except UsageError as exc:
         return fail(EXIT_INVALID, str(exc))
@@ -62,7 +66,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
             outcome = plan_remotely(client, document, args, line.update)  # --mcap, --svg too
     else:
         with ProgressLine(progress_wanted(args.quiet), label) as line:
-            outcome = plan_document(document, args.workers, args.certify, line.update)
+            outcome = plan_document(document, args.workers, args.certify, line.update, time_budget)
     if outcome.result is None:
         return fail(outcome.code, outcome.error)
     if outcome.code != EXIT_FOUND:

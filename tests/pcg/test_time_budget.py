@@ -9,9 +9,14 @@ level alone takes a few hundredths of a second.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
 from support import assert_checked, run
 from tunnels import GAP, example
+
+from service.cli import main
 
 # The budget is checked between levels, so one level (and the certification's cheapest level)
 # may run past it: far less than this, and far less than the whole refinement.
@@ -51,3 +56,21 @@ def test_a_generous_budget_changes_nothing() -> None:
     assert output.stats.detail["grid_levels"] == reference_output.stats.detail["grid_levels"]
     assert result["steps"] == reference["steps"]
     assert result["certificate"] == reference["certificate"]
+
+
+def test_pcg_plan_takes_a_time_budget(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    request, plan = tmp_path / "request.json", tmp_path / "plan.json"
+    request.write_text(json.dumps(NEEDS_REFINEMENT), encoding="utf-8")
+    args = ["plan", str(request), "--workers", "1", "-q", "-o", str(plan)]
+    code = main([*args, "--time-budget", "0.05"])
+    result = json.loads(plan.read_text(encoding="utf-8"))
+    assert result["stats"]["detail"]["grid_stopped"] == "time_budget"
+    if result["status"] == "undecided":
+        assert code == 4
+        assert "undecided (time budget)" in capsys.readouterr().err
+    else:
+        assert (code, result["status"]) == (0, "found")
+    for bad in ("abc", "0", "-1", "inf"):
+        assert main([*args, "--time-budget", bad]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("time_budget: --time-budget ") and err.count("\n") == 1
