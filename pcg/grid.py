@@ -167,7 +167,8 @@ def _member_values(
 ) -> np.ndarray:
     """(N,) bool: a pair's rows (coefficients (4, N) on limbs l and m, constant) hold with
     ``margin`` at every corner of the intervals ends_l, ends_m ((N,) lower and upper each):
-    the feasible sets' own test of their two pairs, as they have always made it."""
+    the feasible sets' own test of their two pairs, max(c lo, c hi) per limb plus the constant,
+    with the very floats of that formula."""
     (l_lo, l_hi), (m_lo, m_hi) = ends_l, ends_m
     ok = np.ones(l_lo.shape, bool)
     for r in range(4):
@@ -193,7 +194,7 @@ class _PairCodes:
         radius: float,
         margin: float,
     ) -> None:
-        self.grids, self.by_wall = grids, by_wall
+        self.by_wall = by_wall
         self.limit, self.margin = radius * (1 - REACH_MARGIN), margin
         # Per cell, numbered over the three axes (axis * cells_per_axis + cell): its interval
         # and its end points (x[end], y[end]); each axis's cells in _cells_by_wall's order.
@@ -362,8 +363,8 @@ def _group_boxes(
     do the squared distances between those two limbs' corner points and the sets' own test of
     the pair. boxes_within_reach's shortcut looks at the longest of the box's 12 corner
     distances, the largest of its three pairs' longest, so its outcome is the worst of the
-    pairs' reach_bound. A set holds the boxes where both its pairs (those without its two
-    liftable limbs) pass the sets' test."""
+    pairs' reach_bound. As before, liftability uses the first set's constraints and each set
+    its own for membership (the same rows for one wall triple)."""
     cell = members[0][1].cell
     if len(members) == 1:
         on_wall = members[0][2]
@@ -372,42 +373,37 @@ def _group_boxes(
     cells = [by_wall[x][2][cell.walls[x]][on_wall[x]] for x in range(3)]
     t01, t02, t12 = (codes.table(cell, l, m, on_wall[l], on_wall[m]) for l, m in PAIRS_IN_ORDER)
     shape = (t01.shape[0], t01.shape[1], t02.shape[1])
-    counts = []
-    if len(members) == 1 or int(np.prod(shape)) <= DENSE_TABLE_LIMIT:
-        # Codes of every box of the wall triple's table (one byte each), no lookup per box.
+    if len(members) == 1:
+        # Codes of every box of the set's table (one byte each), no lookup per box.
         every = t01[:, :, None] | t02[:, None, :] | t12[None, :, :]
-        if len(members) == 1:
-            inside = _in_set(every, members[0][1])
-            counts.append(int(np.count_nonzero(inside)))
-        else:
-            inside = np.zeros(shape, bool)
-            for _, fset, pos in members:
-                at = np.ix_(*(np.searchsorted(on_wall[x], pos[x]) for x in range(3)))
-                held = _in_set(every[at], fset)
-                counts.append(int(np.count_nonzero(held)))
-                inside[at] |= held
+        inside = _in_set(every, members[0][1])
+        counts = [int(np.count_nonzero(inside))]
         inside &= CODE_MAYBE[every]
         local = np.nonzero(inside)
         code = every[inside]
     else:
-        keys = []
+        dense = int(np.prod(shape)) <= DENSE_TABLE_LIMIT
+        table = np.zeros(shape if dense else 0, bool)
+        counts, keys = [], []
         for _, fset, pos in members:
-            where = [np.searchsorted(on_wall[x], pos[x]) for x in range(3)]
-            sub = [
-                _rows_cols(t, where[l], where[m])
-                for t, (l, m) in zip((t01, t02, t12), PAIRS_IN_ORDER, strict=True)
-            ]
-            held = _in_set(sub[0][:, :, None] | sub[1][:, None, :] | sub[2][None, :, :], fset)
+            s01, s02, s12 = (
+                codes.table(fset.cell, l, m, pos[l], pos[m]) for l, m in PAIRS_IN_ORDER
+            )
+            held = _in_set(s01[:, :, None] | s02[:, None, :] | s12[None, :, :], fset)
             counts.append(int(np.count_nonzero(held)))
-            i0, i1, i2 = np.nonzero(held)
-            row = where[0][i0] * np.int64(shape[1]) + where[1][i1]
-            keys.append(row * shape[2] + where[2][i2])
-        distinct = np.unique(np.concatenate(keys))
-        local = (
-            distinct // (shape[1] * shape[2]),
-            distinct // shape[2] % shape[1],
-            distinct % shape[2],
-        )
+            where = [np.searchsorted(on_wall[x], pos[x]) for x in range(3)]
+            if dense:
+                table[np.ix_(*where)] |= held
+            else:
+                i0, i1, i2 = np.nonzero(held)
+                row = where[0][i0] * np.int64(shape[1]) + where[1][i1]
+                keys.append(row * shape[2] + where[2][i2])
+        if dense:
+            local = np.nonzero(table)
+        else:
+            distinct = np.unique(np.concatenate(keys))
+            plane = shape[1] * shape[2]
+            local = (distinct // plane, distinct // shape[2] % shape[1], distinct % shape[2])
         code = t01[local[0], local[1]] | t02[local[0], local[2]] | t12[local[1], local[2]]
         maybe = CODE_MAYBE[code]
         local, code = tuple(q[maybe] for q in local), code[maybe]
