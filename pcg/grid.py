@@ -323,9 +323,13 @@ def enumerate_boxes(
             pos.append(np.flatnonzero(overlap))
         if any(q.size == 0 for q in pos):
             continue
-        groups.setdefault(walls, []).append((i, fset, pos))
-        for l, m in PAIRS_IN_ORDER:
-            codes.request(fset.cell, l, m, pos[l], pos[m])
+        members = groups.setdefault(walls, [])
+        members.append((i, fset, pos))
+        # The set's own tables (its membership) and its wall triple's first set's (the
+        # boxes' liftability), which are the same unless their constraints' floats differ.
+        for cell in {id(c): c for c in (fset.cell, members[0][1].cell)}.values():
+            for l, m in PAIRS_IN_ORDER:
+                codes.request(cell, l, m, pos[l], pos[m])
     codes.build()
     parts: list[tuple[int, tuple[int, int, int], np.ndarray, np.ndarray]] = []
     total = sure = 0
