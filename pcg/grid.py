@@ -227,48 +227,63 @@ class _PairCodes:
             span[2], span[3] = min(span[2], int(pos_m[0])), max(span[3], int(pos_m[-1]))
 
     def build(self) -> None:
+        """Compute every requested table: the entries of all tables one after the other
+        (each row-major), CHUNK at a time whatever the tables' sizes."""
         keys = list(self.spans)
-        shapes = [(s[1] - s[0] + 1, s[3] - s[2] + 1) for s in (self.spans[k] for k in keys)]
-        start = 0
-        while start < len(keys):
-            stop, entries = start, 0
-            while stop < len(keys) and (stop == start or entries < CHUNK):
-                entries += shapes[stop][0] * shapes[stop][1]
-                stop += 1
-            codes = self._codes(keys[start:stop], shapes[start:stop])
-            offset = 0
-            for key, shape in zip(keys[start:stop], shapes[start:stop], strict=True):
-                n = shape[0] * shape[1]
-                span = self.spans[key]
-                self.tables[key] = (codes[offset : offset + n].reshape(shape), span[0], span[2])
-                offset += n
-            start = stop
+        spans = [self.spans[k] for k in keys]
+        shapes = [(s[1] - s[0] + 1, s[3] - s[2] + 1) for s in spans]
+        sizes = np.array([r * c for r, c in shapes], np.int64)
+        ends = np.cumsum(sizes)
+        starts = ends - sizes
+        n = self.cells_per_axis
+        # Per table: its columns, where its rows and columns start in self.order, its limbs
+        # and its pair's rows.
+        first_l = [
+            k[0] * n + self.by_wall[k[0]][1][k[2]] + s[0] for k, s in zip(keys, spans, strict=True)
+        ]
+        first_m = [
+            k[1] * n + self.by_wall[k[1]][1][k[3]] + s[2] for k, s in zip(keys, spans, strict=True)
+        ]
+        per_table = {
+            "ncols": np.array([c for _, c in shapes], np.int64),
+            "first_l": np.array(first_l, np.int64),
+            "first_m": np.array(first_m, np.int64),
+            "l_axis": np.array([k[0] for k in keys], np.int64),
+            "m_axis": np.array([k[1] for k in keys], np.int64),
+        }
+        rows = np.stack([self.rows[k] for k in keys]) if keys else np.empty((0, 4, 4))
+        every = np.arange(len(keys))
+        per_table["rows_l"] = np.ascontiguousarray(rows[every, :, per_table["l_axis"]].T)
+        per_table["rows_m"] = np.ascontiguousarray(rows[every, :, per_table["m_axis"]].T)
+        per_table["const"] = np.ascontiguousarray(rows[:, :, 3].T)  # (4, K) each
+        total = int(ends[-1]) if keys else 0
+        codes = np.empty(total, np.uint8)
+        for e0 in range(0, total, CHUNK):
+            entry = np.arange(e0, min(e0 + CHUNK, total), dtype=np.int64)
+            table = np.searchsorted(ends, entry, side="right")
+            codes[e0 : e0 + entry.size] = self._codes(entry - starts[table], table, per_table)
+        for j, key in enumerate(keys):
+            self.tables[key] = (
+                codes[starts[j] : ends[j]].reshape(shapes[j]),
+                spans[j][0],
+                spans[j][2],
+            )
 
-    def _codes(self, keys: list[PairKey], shapes: list[tuple[int, int]]) -> np.ndarray:
-        """The codes of the tables of ``keys``, one after the other (row-major). Every
+    def _codes(
+        self, entry: np.ndarray, table: np.ndarray, per_table: dict[str, np.ndarray]
+    ) -> np.ndarray:
+        """Codes of entries (their positions ``entry`` in their tables ``table``). Each
         entry's arithmetic is elementwise on 1-D arrays, the same operations as
         pair_margin_values, _member_values and corner_distances_of_points."""
-        sizes = np.array([r * c for r, c in shapes], np.int64)
-        ncols = np.array([c for _, c in shapes], np.int64)
-        kid = np.repeat(np.arange(len(keys)), sizes)
-        e = np.arange(int(sizes.sum()), dtype=np.int64) - np.repeat(np.cumsum(sizes) - sizes, sizes)
-        ncol = ncols[kid]
-        row = e // ncol
-        col = e - row * ncol
-        del e, ncol
-        n = self.cells_per_axis
-        first_l = [k[0] * n + self.by_wall[k[0]][1][k[2]] + self.spans[k][0] for k in keys]
-        first_m = [k[1] * n + self.by_wall[k[1]][1][k[3]] + self.spans[k][2] for k in keys]
-        cl = self.order[np.array(first_l)[kid] + row]  # entries' cells, numbered over axes
-        cm = self.order[np.array(first_m)[kid] + col]
-        del row, col
-        rows = np.stack([self.rows[k] for k in keys])  # (K, 4, 4)
-        l_axis = np.array([k[0] for k in keys])
-        m_axis = np.array([k[1] for k in keys])
-        every = np.arange(len(keys))
-        rows_l = np.ascontiguousarray(rows[every, :, l_axis].T)[:, kid]  # (4, N)
-        rows_m = np.ascontiguousarray(rows[every, :, m_axis].T)[:, kid]
-        const = np.ascontiguousarray(rows[:, :, 3].T)[:, kid]
+        ncol = per_table["ncols"][table]
+        row = entry // ncol
+        col = entry - row * ncol
+        cl = self.order[per_table["first_l"][table] + row]  # entries' cells, over the axes
+        cm = self.order[per_table["first_m"][table] + col]
+        del ncol, row, col
+        rows_l = per_table["rows_l"][:, table]  # (4, N)
+        rows_m = per_table["rows_m"][:, table]
+        const = per_table["const"][:, table]
         ends_l = (self.lower[cl], self.upper[cl])
         ends_m = (self.lower[cm], self.upper[cm])
         braced = pair_margin_values(rows_l, rows_m, const, *ends_l, *ends_m) < -self.margin
@@ -280,7 +295,8 @@ class _PairCodes:
                 dx = self.x[end_l][cl] - self.x[end_m][cm]
                 dy = self.y[end_l][cl] - self.y[end_m][cm]
                 np.maximum(longest, dx * dx + dy * dy, out=longest)
-        bit = (3 - l_axis - m_axis)[kid].astype(np.uint8)  # pair p excludes limb 3 - l - m
+        # Pair p excludes limb 3 - l - m.
+        bit = (3 - per_table["l_axis"] - per_table["m_axis"])[table].astype(np.uint8)
         code = braced.astype(np.uint8) << bit
         code |= REACH_BITS[reach_bound(longest, self.limit)]
         code |= member.astype(np.uint8) << (bit + 5)  # MEMBER_BIT << p
