@@ -267,6 +267,26 @@ def box_reach_radius(
     return np.sqrt(worst_radius_squared(*_corner_distances(tunnel, walls, lower, upper)))
 
 
+# What a box's longest corner distance d says of its reach (reach_bound).
+REACH_SURE, REACH_OPEN, REACH_NEVER = 0, 1, 2
+
+
+def reach_bound(longest2: np.ndarray, limit: float) -> np.ndarray:
+    """(N,) uint8 from squared longest corner distances: REACH_SURE where every corner
+    triangle's enclosing radius is <= limit (it is at most d / sqrt(3)), REACH_NEVER where some
+    is > limit (the longest side's triangle has radius >= d / 2), REACH_OPEN between. The
+    bounds keep a relative 1e-12 of slack so rounding never decides a box the exact radius
+    would decide otherwise.
+
+    d is a maximum over the pairs of limbs, so the bound of a box is the largest of its pairs'
+    bounds (what the grid's pair tables use)."""
+    limit2 = limit * limit
+    bound = np.full(np.shape(longest2), REACH_OPEN, np.uint8)
+    bound[longest2 <= 3.0 * limit2 * (1 - 1e-12)] = REACH_SURE
+    bound[longest2 > 4.0 * limit2 * (1 + 1e-12)] = REACH_NEVER
+    return bound
+
+
 def boxes_within_reach(
     tunnel: Tunnel,
     walls: tuple[int, int, int],
@@ -290,26 +310,6 @@ def boxes_within_reach(
         exact = np.sqrt(worst_radius_squared(d01[open_], d02[open_], d12[open_])) <= limit
         ok[open_] = exact
     return ok
-
-
-# What a box's longest corner distance d says of its reach (reach_bound).
-REACH_SURE, REACH_OPEN, REACH_NEVER = 0, 1, 2
-
-
-def reach_bound(longest2: np.ndarray, limit: float) -> np.ndarray:
-    """(N,) uint8 from squared longest corner distances: REACH_SURE where every corner
-    triangle's enclosing radius is <= limit (it is at most d / sqrt(3)), REACH_NEVER where some
-    is > limit (the longest side's triangle has radius >= d / 2), REACH_OPEN between. The
-    bounds keep a relative 1e-12 of slack so rounding never decides a box the exact radius
-    would decide otherwise.
-
-    d is a maximum over the pairs of limbs, so the bound of a box is the largest of its pairs'
-    bounds (what the grid's pair tables use)."""
-    limit2 = limit * limit
-    bound = np.full(np.shape(longest2), REACH_OPEN, np.uint8)
-    bound[longest2 <= 3.0 * limit2 * (1 - 1e-12)] = REACH_SURE
-    bound[longest2 > 4.0 * limit2 * (1 + 1e-12)] = REACH_NEVER
-    return bound
 
 
 def box_liftable(
