@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .fibres import FibreTable, expand, fibre_tables
 from .model import Certificate, Proof
 from .outer import (
     CoverBoxes,
@@ -147,87 +148,62 @@ def search_both_ways(
     never is): that only shortens the distances to T, so pruning by them stays sound."""
     m = boxes.index.shape[0]
     none = np.full(m, -1, dtype=DEPTH)
-    is_start = np.all(boxes.index == cells.point_cell[None], axis=1)
+    # Column by column: reductions along the rows of (M, 3) arrays are several times slower.
+    cell = [boxes.index[:, a] for a in range(3)]
+    is_start = cell[0] == cells.point_cell[0]
+    for a in (1, 2):
+        is_start &= cell[a] == cells.point_cell[a]
     if not is_start.any():
         return None, none, none
     tol = 1e-9 * (1.0 + np.abs(target))
     holds = (cells.lower[:, None] - tol <= target[None]) & (
         target[None] <= cells.upper[:, None] + tol
     )
-    inside = np.stack([holds[boxes.index[:, a], a] for a in range(3)], axis=1)
-    fibres = [_Fibres.along(boxes, a) for a in range(3)]
-    regular = cells.regular[boxes.index]
-    forward = _distances(fibres, np.flatnonzero(is_start), regular)
-    backward = _distances(fibres, np.flatnonzero(inside.all(axis=1)), None)
+    inside = [holds[:, a][cell[a]] for a in range(3)]
+    # Members first in each fibre: the boxes whose cell of the moved limb is regular.
+    tables = fibre_tables(boxes.index, boxes.liftable, cells.regular[boxes.index])
+    forward = _distances(tables, np.flatnonzero(is_start), True)
+    backward = _distances(tables, np.flatnonzero(inside[0] & inside[1] & inside[2]), False)
     # T is entered from a box whose other two cells hold T's footholds, lifting a braced limb.
-    entry = boxes.liftable.copy()
+    entry = np.zeros(m, bool)
     for a in range(3):
-        entry[:, a] &= inside[:, [x for x in range(3) if x != a]].all(axis=1)
-    entry &= (forward >= 0)[:, None]
-    rows = np.flatnonzero(entry.any(axis=1))
-    bound = int(forward[rows].min()) + 1 if rows.size else None
+        l, r = [x for x in range(3) if x != a]
+        entry |= boxes.liftable[:, a] & inside[l] & inside[r]
+    entry &= forward >= 0
+    bound = int(forward[entry].min()) + 1 if entry.any() else None
     return bound, forward, backward
 
 
-@dataclass(frozen=True)
-class _Fibres:
-    """The fibres of one axis a: liftable boxes sharing their other two cells. ``of`` (M,) is
-    each box's fibre (-1 if limb a is not liftable there), ``members`` its liftable boxes
-    grouped by fibre, fibre f's being members[start[f]:start[f + 1]]."""
-
-    of: np.ndarray
-    members: np.ndarray
-    start: np.ndarray
-
-    @staticmethod
-    def along(boxes: CoverBoxes, axis: int) -> _Fibres:
-        l, m = [x for x in range(3) if x != axis]
-        members = np.flatnonzero(boxes.liftable[:, axis]).astype(DEPTH)
-        span = np.int64(boxes.index.max()) + 1 if members.size else np.int64(1)
-        keys = boxes.index[members, l].astype(np.int64) * span + boxes.index[members, m]
-        order = np.argsort(keys)
-        members, keys = members[order], keys[order]
-        first = np.ones(keys.shape[0], bool)
-        first[1:] = keys[1:] != keys[:-1]
-        of = np.full(boxes.index.shape[0], -1, DEPTH)
-        of[members] = np.cumsum(first, dtype=DEPTH) - 1
-        start = np.append(np.flatnonzero(first), keys.shape[0]).astype(DEPTH)
-        return _Fibres(of, members, start)
-
-
-def _distances(
-    fibres: list[_Fibres], sources: np.ndarray, regular: np.ndarray | None
-) -> np.ndarray:
+def _distances(tables: list[FibreTable], sources: np.ndarray, regular_only: bool) -> np.ndarray:
     """(M,) fewest moves from ``sources`` to every box (-1: unreachable): limb a is lifted from
-    a box where it is liftable and placed into any box of the same fibre (where the limb's
-    cell is ``regular`` (M, 3), unless None). The same distances as pcg.fibres.search_fibres
-    with those sources and members (a breadth-first search: each fibre is expanded once, at
-    the first level that reaches it), without its parents; each level costs its own size."""
-    depth = np.full(fibres[0].of.shape[0], -1, DEPTH)
-    frontier = np.unique(sources).astype(DEPTH)
+    a box where it is liftable and placed into any box of the same fibre (only into the
+    fibre's members, whose cell of limb a is regular, if ``regular_only``). The same distances
+    as pcg.fibres.search_fibres with those sources and members (a breadth-first search: each
+    fibre is expanded once, at the first level that reaches it), without its parents; each
+    level costs its own size."""
+    depth = np.full(tables[0].of.shape[0], -1, DEPTH)
+    frontier = sources.astype(DEPTH)  # distinct boxes (np.flatnonzero's)
     depth[frontier] = 0
-    expanded = [np.zeros(f.start.shape[0] - 1, bool) for f in fibres]
-    slot = [np.zeros(f.start.shape[0] - 1, DEPTH) for f in fibres]
+    pending = [np.ones(t.count + 1, bool) for t in tables]
+    for p in pending:
+        p[-1] = False  # the boxes that cannot lift the limb
+    slot = [np.zeros(t.count + 1, DEPTH) for t in tables]
     d = 0
     while frontier.size:
         d += 1
         reached = []
-        for a, f in enumerate(fibres):
-            ids = f.of[frontier]
-            ids = ids[ids >= 0]
-            ids = ids[~expanded[a][ids]]
+        for a, t in enumerate(tables):
+            ids = t.of[frontier]
+            ids = ids[pending[a][ids]]
             if not ids.size:
                 continue
-            expanded[a][ids] = True
+            pending[a][ids] = False
             # Each fibre once (whichever of its positions is written last): no sort needed.
             at = np.arange(ids.shape[0], dtype=DEPTH)
             slot[a][ids] = at
             ids = ids[slot[a][ids] == at]
-            lo, counts = f.start[ids], f.start[ids + 1] - f.start[ids]
-            shift = np.repeat(lo - (np.cumsum(counts) - counts), counts)
-            boxes = f.members[shift + np.arange(shift.shape[0], dtype=DEPTH)]
-            if regular is not None:
-                boxes = boxes[regular[boxes, a]]
+            lo = t.start[ids]
+            boxes = expand(t.boxes, lo, (t.cut[ids] if regular_only else t.start[ids + 1]) - lo)
             boxes = boxes[depth[boxes] < 0]
             depth[boxes] = d
             reached.append(boxes)

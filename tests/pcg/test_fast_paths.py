@@ -1,10 +1,10 @@
 """The speed paths of issue 13 give what the paths they replaced give.
 
 Each fast path keeps its general fallback in the code (a size limit selects it), so both run
-here on the same input: grid boxes collected in a dense table vs sorted keys, fibres numbered
-through a key table vs np.unique, a box's reach decided from its corners' longest distance vs
-the exact enclosing radius, and the largest cube (p = 1) solved by Clarabel directly vs the
-compiled cvxpy program.
+here on the same input: grid boxes collected in a dense table vs sorted keys, fibre tables
+built by sorting packed (key, box) pairs vs a stable argsort (both against np.unique), a box's
+reach decided from its corners' longest distance vs the exact enclosing radius, and the
+largest cube (p = 1) solved by Clarabel directly vs the compiled cvxpy program.
 """
 
 from __future__ import annotations
@@ -29,14 +29,35 @@ def test_dense_and_sorted_box_collection_agree(monkeypatch):
         np.testing.assert_array_equal(getattr(sorted_, name), getattr(dense, name), name)
 
 
-def test_fibre_numbers_from_the_key_table_equal_np_unique(monkeypatch):
-    _, _, _, _, boxes = enumerated("cone", 8.0, True)
-    members = boxes.liftable[:, 1]
-    table = fibres._fibre_ids(boxes, 1, members)
-    monkeypatch.setattr(fibres, "DENSE_KEYS_PER_BOX", 0)
-    monkeypatch.setattr(fibres, "DENSE_KEYS_MIN", 0)
-    np.testing.assert_array_equal(fibres._fibre_ids(boxes, 1, members), table)
-    assert table.max() > 100
+@pytest.mark.parametrize("packed", [True, False])
+def test_fibre_tables_equal_the_np_unique_numbering(monkeypatch, packed):
+    # Sorted (key, box) pairs packed in one int64, or (PACKED_BITS 0) a stable argsort.
+    if not packed:
+        monkeypatch.setattr(fibres, "PACKED_BITS", 0)
+    rng = np.random.default_rng(5)
+    m = 3000
+    index = rng.integers(0, 9, (m, 3)).astype(np.int32)
+    liftable = rng.random((m, 3)) < 0.7
+    liftable[:, 2] = False  # an axis without fibres
+    member = rng.random((m, 3)) < 0.6
+    for given in (member, None):
+        tables = fibres.fibre_tables(index, liftable, given)
+        for a, table in enumerate(tables):
+            others = [x for x in range(3) if x != a]
+            lift = np.flatnonzero(liftable[:, a])
+            keys, ids = np.unique(index[lift][:, others], axis=0, return_inverse=True)
+            of = np.full(m, len(keys))
+            of[lift] = ids
+            assert table.of.dtype == table.boxes.dtype == np.int32
+            np.testing.assert_array_equal(table.of, of)
+            assert table.count == len(keys) == table.start.shape[0] - 1
+            inside = np.ones(m, bool) if given is None else given[:, a]
+            for f in range(len(keys)):
+                boxes = lift[ids == f]  # in box order
+                lo, cut, hi = table.start[f], table.cut[f], table.start[f + 1]
+                np.testing.assert_array_equal(table.boxes[lo:cut], boxes[inside[boxes]])
+                np.testing.assert_array_equal(table.boxes[cut:hi], boxes[~inside[boxes]])
+        assert tables[0].count > 50 and tables[2].count == 0
 
 
 def test_reach_shortcut_decides_as_the_exact_radius():

@@ -187,3 +187,51 @@ def test_random_instances_have_long_routes_and_unreachable_goals():
         deepest = max(deepest, depth.max())
         unreachable += (depth < 0).any()
     assert deepest >= 4 and unreachable >= 10
+
+
+def reference_search(index, liftable, placeable, goal_ok, start: int):
+    """The search's tie-breaking spelled out: level by level, the frontier in box order, axis
+    by axis; a fibre's boxes are entered from its first source, T from the first box of the
+    frontier that can enter it (its smallest limb)."""
+    m = index.shape[0]
+    depth, parent, limb = np.full(m, -1), np.full(m, -1), np.full(m, -1)
+    depth[start] = 0
+    expanded: set[tuple[int, ...]] = set()
+    frontier, d = [start], 0
+    while frontier:
+        for x in frontier:
+            if goal_ok[x].any():
+                return depth, parent, limb, x, int(np.argmax(goal_ok[x]))
+        d += 1
+        reached = []
+        for a in range(3):
+            others = [b for b in range(3) if b != a]
+            for x in frontier:
+                line = (a, *index[x, others].tolist())
+                if not liftable[x, a] or line in expanded:
+                    continue
+                expanded.add(line)
+                for y in range(m):
+                    on_line = np.array_equal(index[y, others], index[x, others])
+                    if on_line and liftable[y, a] and placeable[y, a] and depth[y] < 0:
+                        depth[y], parent[y], limb[y] = d, x, a
+                        reached.append(y)
+        frontier = sorted(reached)
+    return depth, parent, limb, -1, -1
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_parents_and_goal_follow_the_box_order(seed):
+    # The gait depends on which of the equally short routes the search keeps.
+    index, liftable, placeable = random_instance(seed, size=3, count=24, p_lift=0.8)
+    rng = np.random.default_rng(2000 + seed)
+    goal_ok = liftable & (rng.random(liftable.shape) < 0.05)
+    goal_ok[0] = False
+    search = search_fibres(grid_boxes(index, liftable), 0, goal_ok, placeable)
+    depth, parent, limb, goal_box, goal_limb = reference_search(
+        index, liftable, placeable, goal_ok, 0
+    )
+    np.testing.assert_array_equal(search.depth, depth)
+    np.testing.assert_array_equal(search.parent, parent)
+    np.testing.assert_array_equal(search.limb, limb)
+    assert (search.goal_box, search.goal_limb) == (goal_box, goal_limb)
