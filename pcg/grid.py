@@ -350,7 +350,10 @@ def enumerate_boxes(
     parts: list[tuple[int, tuple[int, int, int], np.ndarray, np.ndarray]] = []
     total = sure = 0
     for walls, members in groups.items():
-        index, code, counts = _group_boxes(codes, by_wall, members)
+        grouped = _group_boxes(codes, by_wall, members, 4 * max_boxes - total)
+        if grouped is None:
+            return None
+        index, code, counts = grouped
         total += sum(counts)
         sure += int(np.count_nonzero(CODE_KEPT[code]))
         if total > 4 * max_boxes or sure > max_boxes:
@@ -372,11 +375,12 @@ def enumerate_boxes(
 
 
 def _group_boxes(
-    codes: _PairCodes, by_wall: list, members: list[Member]
-) -> tuple[np.ndarray, np.ndarray, list[int]]:
+    codes: _PairCodes, by_wall: list, members: list[Member], room: int
+) -> tuple[np.ndarray, np.ndarray, list[int]] | None:
     """Cell indices (K, 3) int32 and codes (K,) of one wall triple's boxes that may let two
     limbs be lifted (CODE_KEPT: they do; CODE_EXACT: if the exact radius permits), in
-    lexicographic order, and how many boxes each set holds.
+    lexicographic order, and how many boxes each set holds; None when the sets hold more than
+    ``room`` boxes (counted before any box is built).
 
     A box's code is the OR of its three pairs' codes: pair p's margin over a box depends only
     on the cells of its two limbs (pair_margin_values gives pair_margins' very value), and so
@@ -384,7 +388,12 @@ def _group_boxes(
     the pair. boxes_within_reach's shortcut looks at the longest of the box's 12 corner
     distances, the largest of its three pairs' longest, so its outcome is the worst of the
     pairs' reach_bound. As before, liftability uses the first set's constraints and each set
-    its own for membership (the same rows for one wall triple)."""
+    its own for membership (the same rows for one wall triple).
+
+    Boxes are read from a dense table over the triple's candidate cells while it has at most
+    DENSE_TABLE_LIMIT entries; beyond, each set's boxes are listed from its two pair tables
+    (_set_keys), in time and memory proportional to its boxes: the candidate cells of a thin
+    set refined to fine cells can span billions of products holding a few thousand boxes."""
     cell = members[0][1].cell
     if len(members) == 1:
         on_wall = members[0][2]
@@ -393,37 +402,40 @@ def _group_boxes(
     cells = [by_wall[x][2][cell.walls[x]][on_wall[x]] for x in range(3)]
     t01, t02, t12 = (codes.table(cell, l, m, on_wall[l], on_wall[m]) for l, m in PAIRS_IN_ORDER)
     shape = (t01.shape[0], t01.shape[1], t02.shape[1])
-    if len(members) == 1:
-        # Codes of every box of the set's table (one byte each), no lookup per box.
-        every = t01[:, :, None] | t02[:, None, :] | t12[None, :, :]
-        inside = _in_set(every, members[0][1])
-        counts = [int(np.count_nonzero(inside))]
-        inside &= CODE_MAYBE[every]
-        local = np.nonzero(inside)
-        code = every[inside]
-    else:
-        dense = int(np.prod(shape)) <= DENSE_TABLE_LIMIT
-        table = np.zeros(shape if dense else 0, bool)
-        counts, keys = [], []
-        for _, fset, pos in members:
-            s01, s02, s12 = (
-                codes.table(fset.cell, l, m, pos[l], pos[m]) for l, m in PAIRS_IN_ORDER
-            )
-            held = _in_set(s01[:, :, None] | s02[:, None, :] | s12[None, :, :], fset)
-            counts.append(int(np.count_nonzero(held)))
-            where = [np.searchsorted(on_wall[x], pos[x]) for x in range(3)]
-            if dense:
-                table[np.ix_(*where)] |= held
-            else:
-                i0, i1, i2 = np.nonzero(held)
-                row = where[0][i0] * np.int64(shape[1]) + where[1][i1]
-                keys.append(row * shape[2] + where[2][i2])
-        if dense:
-            local = np.nonzero(table)
+    own = [
+        tuple(codes.table(fset.cell, l, m, pos[l], pos[m]) for l, m in PAIRS_IN_ORDER)
+        for _, fset, pos in members
+    ]
+    pairs = [_set_pairs(tables, fset) for tables, (_, fset, _) in zip(own, members, strict=True)]
+    counts = [int(with_a.sum(axis=1) @ with_b.sum(axis=1)) for with_a, with_b in pairs]
+    if sum(counts) > room:
+        return None
+    if int(np.prod(shape)) <= DENSE_TABLE_LIMIT:
+        if len(members) == 1:
+            # Codes of every box of the set's table (one byte each), no lookup per box.
+            every = t01[:, :, None] | t02[:, None, :] | t12[None, :, :]
+            inside = _in_set(every, members[0][1])
+            inside &= CODE_MAYBE[every]
+            local = np.nonzero(inside)
+            code = every[inside]
         else:
-            distinct = np.unique(np.concatenate(keys))
-            plane = shape[1] * shape[2]
-            local = (distinct // plane, distinct // shape[2] % shape[1], distinct % shape[2])
+            table = np.zeros(shape, bool)
+            for (s01, s02, s12), (_, fset, pos) in zip(own, members, strict=True):
+                held = _in_set(s01[:, :, None] | s02[:, None, :] | s12[None, :, :], fset)
+                where = [np.searchsorted(on_wall[x], pos[x]) for x in range(3)]
+                table[np.ix_(*where)] |= held
+            local = np.nonzero(table)
+            code = None
+    else:
+        keys = []
+        for (with_a, with_b), (_, fset, pos) in zip(pairs, members, strict=True):
+            where = [np.searchsorted(on_wall[x], pos[x]) for x in range(3)]
+            keys.append(_set_keys(with_a, with_b, fset, where, shape))
+        distinct = np.unique(np.concatenate(keys))
+        plane = np.int64(shape[1]) * shape[2]
+        local = (distinct // plane, distinct // shape[2] % shape[1], distinct % shape[2])
+        code = None
+    if code is None:
         code = t01[local[0], local[1]] | t02[local[0], local[2]] | t12[local[1], local[2]]
         maybe = CODE_MAYBE[code]
         local, code = tuple(q[maybe] for q in local), code[maybe]
@@ -431,6 +443,45 @@ def _group_boxes(
     for x in range(3):
         index[:, x] = cells[x][local[x]]
     return index, code, counts
+
+
+def _set_pairs(tables: tuple[np.ndarray, ...], fset: FeasibleSet) -> tuple[np.ndarray, np.ndarray]:
+    """The set's two pairs as bool tables with limb o's cells as rows: (o, a) where pair b
+    holds by the sets' test and (o, b) where pair a does (o: the set's orientation, a and b its
+    liftable limbs; both pairs contain o, so a box (i, j, k) of limbs (o, a, b) is in the set
+    iff with_a[i, j] and with_b[i, k])."""
+    o, (a, b) = fset.orientation, fset.liftable
+
+    def rows_of_o(p: int, other: int) -> np.ndarray:
+        l, m = sorted((o, other))
+        held = (tables[PAIRS_IN_ORDER.index((l, m))] & np.uint8(MEMBER_BIT << p)) != 0
+        return held if l == o else held.T
+
+    return rows_of_o(b, a), rows_of_o(a, b)
+
+
+def _set_keys(
+    with_a: np.ndarray,
+    with_b: np.ndarray,
+    fset: FeasibleSet,
+    where: list[np.ndarray],
+    shape: tuple[int, int, int],
+) -> np.ndarray:
+    """int64 keys (i0 * shape[1] + i1) * shape[2] + i2 of the set's boxes, in limb order over
+    the triple's candidate cells (``where[x]``: the set's cells among them), listed for each
+    cell of limb o as the product of the cells of a and of b that pair with it."""
+    o, (a, b) = fset.orientation, fset.liftable
+    row_a, col_a = np.nonzero(with_a)  # row-major: by o's cell, then a's
+    per_row_b = with_b.sum(axis=1)
+    _, col_b = np.nonzero(with_b)
+    first_b = np.cumsum(per_row_b) - per_row_b  # where each row of o starts in col_b
+    reps = per_row_b[row_a]  # every (o, a) pair once per b cell of its row
+    step = np.arange(int(reps.sum())) - np.repeat(np.cumsum(reps) - reps, reps)
+    local = [np.empty(0, np.int64)] * 3
+    local[o] = where[o][np.repeat(row_a, reps)].astype(np.int64)
+    local[a] = where[a][np.repeat(col_a, reps)].astype(np.int64)
+    local[b] = where[b][col_b[np.repeat(first_b[row_a], reps) + step]].astype(np.int64)
+    return (local[0] * shape[1] + local[1]) * shape[2] + local[2]
 
 
 def _in_set(every: np.ndarray, fset: FeasibleSet) -> np.ndarray:

@@ -172,6 +172,28 @@ def test_wall_triples_of_several_sets_give_the_per_box_boxes(monkeypatch, dense)
 
 
 @pytest.mark.parametrize("name", ["paper", "random1"])
+def test_boxes_listed_set_by_set_equal_the_dense_tables(monkeypatch, name):
+    # Past DENSE_TABLE_LIMIT a set's boxes are listed from its two pair tables (every cell of
+    # its orientation limb times the cells pairing with it), in memory proportional to them.
+    calls = [(args, boxes) for args, boxes in levels(name) if boxes is not None]
+    monkeypatch.setattr(grid, "DENSE_TABLE_LIMIT", 0)
+    for args, boxes in calls:
+        assert_same_boxes(grid.enumerate_boxes(*args), {f: getattr(boxes, f) for f in FIELDS})
+
+
+def test_a_level_over_the_limit_is_refused_before_its_boxes_are_listed(monkeypatch):
+    (tunnel, sets, grids, radius, _), boxes = levels("paper")[0]
+    assert boxes is not None
+    listed = []
+    real = grid._set_keys
+    monkeypatch.setattr(grid, "DENSE_TABLE_LIMIT", 0)
+    monkeypatch.setattr(grid, "_set_keys", lambda *a: listed.append(1) or real(*a))
+    assert grid.enumerate_boxes(tunnel, sets, grids, radius, 10) is None
+    assert not listed
+    assert grid.enumerate_boxes(tunnel, sets, grids, radius, 10**7) is not None and listed
+
+
+@pytest.mark.parametrize("name", ["paper", "random1"])
 def test_boxes_out_of_a_shorter_reach_are_dropped_as_the_exact_radius_says(name):
     # The sets' bounds keep their boxes within reach, so reach rarely decides at the planning
     # radius; with 0.8 of it, the bound drops many boxes and (random1) the exact radius some
