@@ -175,12 +175,12 @@ def search_both_ways(
 
 
 def _distances(tables: list[FibreTable], sources: np.ndarray, regular_only: bool) -> np.ndarray:
-    """(M,) fewest moves from ``sources`` to every box (-1: unreachable): limb a is lifted from
-    a box where it is liftable and placed into any box of the same fibre (only into the
-    fibre's members, whose cell of limb a is regular, if ``regular_only``). The same distances
-    as pcg.fibres.search_fibres with those sources and members (a breadth-first search: each
-    fibre is expanded once, at the first level that reaches it), without its parents; each
-    level costs its own size."""
+    """(M,) fewest moves from ``sources`` (distinct boxes) to every box (-1: unreachable):
+    limb a is lifted from a box where it is liftable and placed into any box of the same fibre
+    (only into the fibre's members, whose cell of limb a is regular, if ``regular_only``). The
+    same distances as pcg.fibres.search_fibres with those sources and members (a breadth-first
+    search: each fibre is expanded once, at the first level that reaches it), without its
+    parents; each level costs its own size."""
     depth = np.full(tables[0].of.shape[0], -1, DEPTH)
     frontier = sources.astype(DEPTH)  # distinct boxes (np.flatnonzero's)
     depth[frontier] = 0

@@ -156,10 +156,10 @@ def search_fibres(
     limb = np.full(m, -1, dtype=np.int8)
     # A fibre holds the boxes sharing the other two cells; sources lift, members get placed.
     tables = fibre_tables(boxes.index, boxes.liftable, placeable)
-    activated = [np.zeros(t.count + 1, bool) for t in tables]
+    # NO_OWNER until a fibre is expanded; then its smallest source.
     owner = [np.full(t.count + 1, NO_OWNER, BOX_DTYPE) for t in tables]
-    for done in activated:
-        done[-1] = True  # the boxes that cannot lift the limb
+    for owners in owner:
+        owners[-1] = -1  # the boxes that cannot lift the limb: never expanded
     goal_any = goal_ok[:, 0] | goal_ok[:, 1] | goal_ok[:, 2]
     frontier = np.unique(np.atleast_1d(np.asarray(start_box, dtype=BOX_DTYPE)))
     depth[frontier] = 0
@@ -174,17 +174,16 @@ def search_fibres(
                 limb,
                 box,
                 int(np.argmax(goal_ok[box])),
-                sum(int(x.sum()) - 1 for x in activated),
+                sum(int(np.count_nonzero(x != NO_OWNER)) - 1 for x in owner),
             )
         d += 1
         reached: list[np.ndarray] = []
         for a, t in enumerate(tables):
             ids = t.of[frontier]
-            fresh = np.flatnonzero(~activated[a][ids])
+            fresh = np.flatnonzero(owner[a][ids] == NO_OWNER)
             if not fresh.size:
                 continue
             ids, src = ids[fresh], frontier[fresh]
-            activated[a][ids] = True
             # Each fibre's owner is its smallest source (ufunc.at applies every pair, so the
             # minimum does not depend on the order). Sources are distinct boxes, so exactly one
             # position per fibre holds its owner. Every step costs O(the level's own size),
@@ -204,7 +203,9 @@ def search_fibres(
             limb[new] = a
             reached.append(new)
         frontier = np.concatenate(reached) if reached else np.empty(0, BOX_DTYPE)
-    return FibreSearch(depth, parent, limb, -1, -1, sum(int(x.sum()) - 1 for x in activated))
+    return FibreSearch(
+        depth, parent, limb, -1, -1, sum(int(np.count_nonzero(x != NO_OWNER)) - 1 for x in owner)
+    )
 
 
 def fibre_path(search: FibreSearch) -> tuple[list[int], list[int]]:
