@@ -376,12 +376,13 @@ def _search_level(
 ) -> tuple[FibreSearch, Route | None]:
     point = np.array([g.point_index for g in grids])
     unmoved = boxes.index == point[None]
-    is_start = unmoved.all(axis=1)
+    # Column by column throughout: a reduction over the rows of an (M, 3) array is several
+    # times slower, and (M, 3) float temporaries would cost 24 bytes a box each.
+    is_start = unmoved[:, 0] & unmoved[:, 1] & unmoved[:, 2]
     if not is_start.any():
         return _empty_search(boxes), None
     start_box = int(np.flatnonzero(is_start)[0])
     del is_start
-    # Column by column: (M, 3) float temporaries would cost 24 bytes a box each.
     placeable = boxes.liftable & ~unmoved
     goal_ok = boxes.liftable & ends.target_liftable[None]
     inside = np.empty(boxes.liftable.shape, bool)
@@ -392,8 +393,7 @@ def _search_level(
             target[a] <= boxes.upper[:, a] + tol
         )
     for a in range(3):
-        others = [x for x in range(3) if x != a]
-        goal_ok[:, a] &= inside[:, others].all(axis=1)
+        goal_ok[:, a] &= inside[:, (a + 1) % 3] & inside[:, (a + 2) % 3]
         if abs(ends.start[a] - target[a]) <= 1e-9 * (1 + abs(target[a])):
             goal_ok[:, a] &= ~unmoved[:, a]  # "moving" a limb onto its own foothold
     del inside, unmoved
