@@ -5,6 +5,7 @@
 The baseline is ``git archive REV`` (default 325708b, the tree the issue measured) unpacked in a
 temporary directory and run with the same venv (PYTHONPATH and working directory point at it),
 so both columns come from the same run on the same, shared machine: compare their ratios.
+Both trees are byte-compiled first, as an installation is (``_compile``).
 Every case runs in its own process; in-process cases first plan the small ``straight`` example
 untimed (imports, compiled programs), so they time a warm process; winding60 is timed in one
 process and, as the command line plans it, with its cells on forked workers. The 600-wall
@@ -147,7 +148,16 @@ def _process_seconds(tree: Path, args: list[str], repeat: int, ok_codes: set[int
     return times
 
 
+def _compile(tree: Path) -> None:
+    """Byte-compile the tree's packages, as installing them does: a process then times what a
+    user's process costs, not compiling every module from source (which it would do each time
+    where PYTHONDONTWRITEBYTECODE is set, as on this machine)."""
+    dirs = [str(tree / name) for name in ("pcg", "schemas", "service")]
+    subprocess.run([sys.executable, "-m", "compileall", "-q", *dirs], check=True, timeout=600)
+
+
 def _whole_process(tree: Path, repeat: int) -> dict[str, list[float]]:
+    _compile(tree)
     out: dict[str, list[float]] = {}
     out["help"] = _process_seconds(tree, ["--help"], repeat, {0})
     bad = Path(tempfile.mkstemp(suffix=".json")[1])
