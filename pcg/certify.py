@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .fibres import FibreTable, expand, fibre_tables
-from .model import Certificate, Proof
+from .model import Certificate, PlanInput, Proof
 from .outer import (
     CoverBoxes,
     CoverCells,
@@ -39,6 +39,7 @@ from .outer import (
     refined_boxes,
 )
 from .tunnel import Tunnel
+from .validate import Endpoints
 
 COVER_FIRST_FRACTION = 1 / 4  # level 0: cells of at most R/4
 COVER_MAX_LEVELS = 10
@@ -60,6 +61,18 @@ class CoverProblem:
     start: np.ndarray
     start_walls: np.ndarray
     target: np.ndarray
+
+    @classmethod
+    def of(cls, tunnel: Tunnel, ends: Endpoints, problem: PlanInput) -> CoverProblem:
+        """The cover of a validated problem (``pcg.validate``'s tunnel and end postures)."""
+        return cls(
+            tunnel,
+            float(problem.friction),
+            float(problem.robot_radius),
+            ends.start,
+            np.asarray(ends.start_walls),
+            ends.target,
+        )
 
 
 @dataclass

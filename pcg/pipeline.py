@@ -194,14 +194,7 @@ def _certify(
     found = _search(planning, problem, clock)
     options = problem.options
     tunnel, ends, stats = planning.tunnel, planning.ends, planning.stats
-    bounded = CoverProblem(
-        tunnel,
-        float(problem.friction),
-        float(problem.robot_radius),
-        ends.start,
-        np.asarray(ends.start_walls),
-        ends.target,
-    )
+    bounded = CoverProblem.of(tunnel, ends, problem)
 
     def time_left() -> float | None:
         if options.time_budget is None:

@@ -75,14 +75,7 @@ def reference_pair_slack(tunnel, mu: float, wi: int, wj: int, ui, vi) -> np.ndar
 def cover_problem(req: dict) -> CoverProblem:
     problem = request_to_input(PlanRequest.model_validate(req), workers=1)
     tunnel, ends = validate(problem)
-    return CoverProblem(
-        tunnel,
-        float(problem.friction),
-        float(problem.robot_radius),
-        ends.start,
-        np.asarray(ends.start_walls),
-        ends.target,
-    )
+    return CoverProblem.of(tunnel, ends, problem)
 
 
 def test_two_feet_on_one_wall_and_a_closed_vertex_are_never_braced():
