@@ -3,11 +3,19 @@
 FastAPI registers a route for exactly the methods it is declared with, so ``HEAD`` on a GET
 route would be a 405. Here a ``HEAD`` request is routed as ``GET`` and its answer goes out with
 the same status and headers (``Content-Length`` included) but without the body (RFC 9110 9.3.2).
+
+A file response (the archive, plans, the docs' assets) is not read for a ``HEAD``: the request
+is offered the ASGI ``http.response.pathsend`` extension, so Starlette's ``FileResponse`` sends
+its headers (from ``os.stat``) and then the file's path instead of its content, and that path
+message goes out as an empty body. (A ``HEAD`` with a ``Range`` header still reads its range:
+Starlette sends ranges as bodies.)
 """
 
 from __future__ import annotations
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+PATHSEND = "http.response.pathsend"
 
 
 class HeadAsGet:
@@ -20,9 +28,14 @@ class HeadAsGet:
             return
 
         async def send_without_body(message: Message) -> None:
-            if message["type"] == "http.response.body":
+            if message["type"] == PATHSEND:
+                message = {"type": "http.response.body", "body": b"", "more_body": False}
+            elif message["type"] == "http.response.body":
                 message = {**message, "body": b""}
             await send(message)
 
+        extensions = {**(scope.get("extensions") or {}), PATHSEND: {}}
         # A copy: the server keeps its own scope, still HEAD, and sends no body either.
-        await self.app({**scope, "method": "GET"}, receive, send_without_body)
+        await self.app(
+            {**scope, "method": "GET", "extensions": extensions}, receive, send_without_body
+        )

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import json
+import os
 import re
 from collections.abc import Iterator
 from pathlib import Path
@@ -145,6 +146,37 @@ def test_head_answers_as_get_without_a_body_on_every_get_endpoint(
             assert head.headers.get("content-length") == str(len(get.content)), path
     health = server.client.head("/healthz")
     assert health.status_code == 200 and "allow" not in health.headers
+
+
+def _atime_before_mtime(path: Path) -> float:
+    """``path``'s access time, first set before its mtime (so that, under ``relatime``, the
+    next read of the file moves it); its mtime (the ETag's) is kept."""
+    st = path.stat()
+    os.utime(path, ns=(st.st_mtime_ns - 100 * 10**9, st.st_mtime_ns))
+    return path.stat().st_atime
+
+
+def test_head_of_the_archive_sends_gets_headers_without_opening_the_file(
+    server: Server, job_id: str
+) -> None:
+    url = f"/v1/jobs/{job_id}/archive.mcap"
+    (archive,) = server.data_dir.rglob(f"{job_id}/archive.mcap")
+    before = _atime_before_mtime(archive)
+    get = server.client.get(url)
+    assert get.status_code == 200 and len(get.content) == archive.stat().st_size > 0
+    if archive.stat().st_atime == before:
+        pytest.skip("this filesystem does not record reads in atime (noatime)")
+    before = _atime_before_mtime(archive)
+    head = server.client.head(url)
+    assert head.status_code == 200 and head.content == b""
+    # The client has the headers before the server is done with its response: the next
+    # request on the same keep-alive connection is served only once that response is complete.
+    assert server.client.get("/healthz").status_code == 200
+    assert archive.stat().st_atime == before, "HEAD read the archive"
+    assert {k: v for k, v in head.headers.items() if k != "date"} == {
+        k: v for k, v in get.headers.items() if k != "date"
+    }
+    assert head.headers["content-length"] == str(archive.stat().st_size)
 
 
 def test_allow_lists_exactly_the_methods_that_work(server: Server, job_id: str) -> None:
