@@ -10,6 +10,7 @@ reason), 1 the planner failed (problem too large).
 ``pcg gc`` deletes old finished jobs of a data dir (0, or 2 for an unusable data dir).
 ``pcg margin`` varies friction or robot_radius (0 with the report, 2 invalid input, 1 a probe
 failed).
+Every output file is written atomically; one that cannot be written exits 2 (OutputError).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from service.cli import check, convert, gc, margin, plan, serve
+from service.cli.common import EXIT_INVALID, OutputError, fail
 
 COMMANDS = (plan, check, serve, gc, convert, margin)
 
@@ -60,7 +62,10 @@ def package_version() -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    code: int = args.func(args)
+    try:
+        code: int = args.func(args)
+    except OutputError as exc:
+        return fail(EXIT_INVALID, str(exc))
     return code
 
 

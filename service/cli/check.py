@@ -25,6 +25,7 @@ from service.cli.common import (
     parse_time_budget,
     plan_document,
     verdict,
+    write_output,
 )
 from service.cli.convert import add_drawing_arguments, drawing_options
 from service.cli.progress import QUIET_HELP, ProgressLine, progress_wanted
@@ -107,7 +108,7 @@ def cmd_check(args: argparse.Namespace) -> int:
             )
             cases = _report(names, planned, line)
     if args.junit:
-        Path(args.junit).write_bytes(junit_xml(cases, args.undecided_ok))
+        write_output("--junit", args.junit, junit_xml(cases, args.undecided_ok))
     accepted = {EXIT_FOUND, EXIT_UNDECIDED} if args.undecided_ok else {EXIT_FOUND}
     return 0 if all(o.code in accepted and o.result is not None for _, o in cases) else 1
 

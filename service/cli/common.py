@@ -2,16 +2,19 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
+from service.atomic import write_bytes_atomic
 from service.cad import CadError, CadOptions, is_drawing, read_request
 
 if TYPE_CHECKING:
@@ -23,6 +26,27 @@ EXIT_OF_STATUS = {"found": EXIT_FOUND, "no_path": EXIT_NO_PATH, "undecided": EXI
 
 class UsageError(Exception):
     """The request could not be read or is invalid: exit 2 with this one-line reason."""
+
+
+class OutputError(Exception):
+    """An output file could not be written: exit 2 with this one line (option, path, reason)."""
+
+
+@contextlib.contextmanager
+def output_errors(option: str, path: str | Path) -> Iterator[None]:
+    """Turn an OSError of writing ``path`` (given with ``option``) into :class:`OutputError`."""
+    try:
+        yield
+    except OSError as exc:
+        raise OutputError(f"{option} {path}: cannot write: {exc.strerror or exc}") from None
+
+
+def write_output(option: str, path: str | Path, content: str | bytes) -> None:
+    """Write an output file atomically (:func:`service.atomic.write_bytes_atomic`): a reader,
+    or a CI step after a kill or a full disk, sees the old file or the whole new one."""
+    data = content.encode("utf-8") if isinstance(content, str) else content
+    with output_errors(option, path):
+        write_bytes_atomic(Path(path), data)
 
 
 @dataclass

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from service.cad import DEFAULT_LAYER, LENGTH_UNITS, CadOptions
-from service.cli.common import EXIT_INVALID, UsageError, fail, load_request
+from service.cli.common import EXIT_INVALID, UsageError, fail, load_request, write_output
 
 
 def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -85,7 +85,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
         return fail(EXIT_INVALID, str(failure_message(exc)))
     text = json.dumps(document, indent=args.indent, allow_nan=False) + "\n"
     if args.output:
-        Path(args.output).write_text(text, encoding="utf-8")
+        write_output("-o", args.output, text)
     else:
         sys.stdout.write(text)
     return 0

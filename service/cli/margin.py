@@ -36,9 +36,11 @@ from service.cli.common import (
     fail,
     load_request,
     one_line,
+    output_errors,
     plan_document,
     planner_input,
     verdict,
+    write_output,
 )
 
 if TYPE_CHECKING:
@@ -127,11 +129,11 @@ def cmd_margin(args: argparse.Namespace) -> int:
     for line in report_lines(report):
         sys.stdout.write(line + "\n")
     if args.output:
-        Path(args.output).write_text(report.model_dump_json(indent=1) + "\n", encoding="utf-8")
+        write_output("-o", args.output, report.model_dump_json(indent=1) + "\n")
     if args.svg:
         from service.archive.margin_plot import render_margin_svg
 
-        Path(args.svg).write_text(render_margin_svg(report.model_dump(mode="json")), "utf-8")
+        write_output("--svg", args.svg, render_margin_svg(report.model_dump(mode="json")))
     if args.plan_svg:
         write_break_svg(Path(args.plan_svg), document, report, runs)
     if args.plans:
@@ -141,11 +143,12 @@ def cmd_margin(args: argparse.Namespace) -> int:
 
 def write_plans(directory: Path, vary: str, runs: dict[float, ProbeRun]) -> None:
     """Every planned probe's result as ``DIR/<vary>-<value>.json`` (refused probes have none)."""
-    directory.mkdir(parents=True, exist_ok=True)
+    with output_errors("--plans", directory):
+        directory.mkdir(parents=True, exist_ok=True)
     for value, run in sorted(runs.items()):
         if run.result is not None:
             text = json.dumps(run.result, allow_nan=False)
-            (directory / f"{vary}-{value:g}.json").write_text(text + "\n", encoding="utf-8")
+            write_output("--plans", directory / f"{vary}-{value:g}.json", text + "\n")
 
 
 def parse_margin(document: dict[str, Any], args: argparse.Namespace) -> Any:
@@ -218,7 +221,8 @@ def run_margin(
     processes = available_cpus() if workers <= 0 else workers
     document = margin.request.model_dump(mode="json", exclude_unset=True)
     if mcap_dir:
-        Path(mcap_dir).mkdir(parents=True, exist_ok=True)
+        with output_errors("--mcap", mcap_dir):
+            Path(mcap_dir).mkdir(parents=True, exist_ok=True)
     runs: dict[float, ProbeRun] = {}
     probes = []
     done: dict[float, str] = {}
@@ -433,7 +437,7 @@ def write_break_svg(
     if probe is None:
         note = f"traversable at every {report.vary} probed"
         empty = {"status": "undecided", "steps": [], "undecided": {"reason": ""}}
-        path.write_text(render_plan_svg(document, empty, title=note), encoding="utf-8")
+        write_output("--plan-svg", path, render_plan_svg(document, empty, title=note))
         return
     run = runs[probe.value]
     request = probe_request(document, report.vary, probe.value)
@@ -445,7 +449,7 @@ def write_break_svg(
         result = run.result
         resolution = float((result.get("proof") or {}).get("resolution", 0.0))
         title = f"{name} {probe.value:g}: proven impassable (cells of {resolution:.3g})"
-    path.write_text(render_plan_svg(request, result, title=title), encoding="utf-8")
+    write_output("--plan-svg", path, render_plan_svg(request, result, title=title))
 
 
 def check_margin(

@@ -18,9 +18,11 @@ from service.cli.common import (
     UsageError,
     fail,
     load_request,
+    output_errors,
     parse_time_budget,
     plan_document,
     verdict,
+    write_output,
 )
 from service.cli.convert import add_drawing_arguments, drawing_options
 from service.cli.progress import QUIET_HELP, ProgressLine, progress_wanted
@@ -76,18 +78,19 @@ def cmd_plan(args: argparse.Namespace) -> int:
             sys.stderr.write(f"pcg plan: diagnosis: {diagnosis}\n")
     text = json.dumps(outcome.result, indent=args.indent, allow_nan=False)
     if args.output:
-        Path(args.output).write_text(text + "\n", encoding="utf-8")
+        write_output("-o", args.output, text + "\n")
     else:
         sys.stdout.write(text + "\n")
     if args.mcap and not args.server:
         from service.archive.writer import write_archive
 
         meta = {"written_by": "pcg plan", "planning_seconds": f"{outcome.seconds:.3f}"}
-        write_archive(Path(args.mcap), document, outcome.output, outcome.result, meta)
+        with output_errors("--mcap", args.mcap):
+            write_archive(Path(args.mcap), document, outcome.output, outcome.result, meta)
     if args.svg and not args.server:
         from service.archive.svg import render_plan_svg
 
-        Path(args.svg).write_text(render_plan_svg(document, outcome.result), encoding="utf-8")
+        write_output("--svg", args.svg, render_plan_svg(document, outcome.result))
     return outcome.code
 
 

@@ -13,7 +13,6 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from datetime import datetime
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from service.cli.common import (
@@ -23,6 +22,7 @@ from service.cli.common import (
     Outcome,
     UsageError,
     load_request,
+    write_output,
 )
 
 if TYPE_CHECKING:
@@ -136,11 +136,9 @@ def plan_remotely(
         return outcome
     try:
         if args.mcap:
-            from service.atomic import write_bytes_atomic
-
-            write_bytes_atomic(Path(args.mcap), client.archive(submitted))
+            write_output("--mcap", args.mcap, client.archive(submitted))
         if args.svg:
-            Path(args.svg).write_text(client.svg(submitted), encoding="utf-8")
+            write_output("--svg", args.svg, client.svg(submitted))
     except ServiceError as exc:
         return Outcome(EXIT_FAILED, error=str(exc))
     return outcome
