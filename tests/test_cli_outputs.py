@@ -64,7 +64,6 @@ def assert_refused(proc: subprocess.CompletedProcess[str], option: str, path: Pa
 # Each command with one output file, on the straight example (under a second to plan).
 OUTPUTS = {
     "plan -o": (["plan", str(STRAIGHT), "-o"], "-o"),
-    "plan --mcap": (["plan", str(STRAIGHT), "--mcap"], "--mcap"),
     "plan --svg": (["plan", str(STRAIGHT), "--svg"], "--svg"),
     "check --junit": (["check", str(STRAIGHT), "--junit"], "--junit"),
 }
@@ -77,12 +76,19 @@ def test_a_full_disk_leaves_the_previous_output_and_no_temporary_file(
     argv, option = OUTPUTS[case]
     target = tmp_path / "out"
     target.write_bytes(OLD)
-    # Below every output (a JUnit report of one design is some 400 bytes). The archive
-    # streams: its writer has written part of the file when the limit stops it.
+    # Below every output (a JUnit report of one design is some 400 bytes).
     proc = pcg(*argv, str(target), file_size_limit=128)
     assert_refused(proc, option, target)
     assert target.read_bytes() == OLD
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_an_interrupted_archive_leaves_no_file_under_its_name(tmp_path: Path) -> None:
+    """The archive streams: its writer has written 4 kB of the file when the disk is full."""
+    target = tmp_path / "plan.mcap"
+    proc = pcg("plan", str(STRAIGHT), "--mcap", str(target), file_size_limit=4096)
+    assert_refused(proc, "--mcap", target)
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_convert_on_a_full_disk(tmp_path: Path) -> None:
