@@ -85,3 +85,13 @@ class Margin(BaseModel):
     probes: list[MarginProbeState] = Field(description="In the order they were asked for.")
     report: MarginReport | None = Field(description="The finished margin's report.")
     links: MarginLinks
+
+
+class MarginList(BaseModel):
+    """A page of margins, newest first; pass ``next_cursor`` as ``cursor`` for the next page
+    (as :class:`schemas.jobs.JobList`)."""
+
+    model_config = _STRICT
+
+    margins: list[Margin]
+    next_cursor: str | None = Field(description="Cursor of the next page; null on the last one.")

@@ -59,7 +59,7 @@ def cmd_gc(args: argparse.Namespace) -> int:
     verb = "would delete" if args.dry_run else "deleted"
 
     def report(victim: Victim) -> None:
-        what = "folder" if victim.orphan else "job"
+        what = "folder" if victim.orphan else "margin" if victim.margin else "job"
         print(f"{verb} {what} {victim.job_id}: {victim.reason}, {victim.size} bytes", flush=True)
 
     try:

@@ -8,7 +8,12 @@ One policy for the server's background sweep (``PCG_RETENTION_*``) and for ``pcg
 - a deleted job is gone: its id answers 404 and it leaves the listings;
 - the row goes before the folder, in a durable transaction: a crash in between leaves a folder
   without a row (an orphan, removed by the next sweep or start-up), never a row whose files
-  are missing. A folder no row names is an orphan as well.
+  are missing. A folder no row names is an orphan as well;
+- a finished design margin (``/v1/margins``) goes when it finished more than ``max_age``
+  seconds ago (it has no folder, so ``max_bytes`` does not count it), and then answers 404.
+  Its probe jobs are ordinary jobs under the rules above, except that none goes while its
+  margin is queued or running (the store's ``finished_jobs`` leaves them out). A probe job
+  finishes before its margin does, so by age it goes in the same sweep or an earlier one.
 """
 
 from __future__ import annotations
@@ -41,12 +46,14 @@ class Policy:
 
 @dataclass(frozen=True)
 class Victim:
-    """A job (or an orphan folder, ``job_id`` its name) to delete, and why."""
+    """A job (or an orphan folder, ``job_id`` its name, or a margin, ``job_id`` its id) to
+    delete, and why."""
 
     job_id: str
     reason: str
     size: int  # bytes of its folder
     orphan: bool = False
+    margin: bool = False
 
 
 def select(
@@ -79,6 +86,11 @@ def select(
             continue
         victims.append(Victim(job_id, reason, size(job_id)))
         total -= size(job_id)
+    if policy.max_age > 0:
+        for margin_id, finished_at in store.finished_margins():
+            if now - finished_at > policy.max_age:
+                reason = f"finished {_age(now - finished_at)} ago"
+                victims.append(Victim(margin_id, reason, 0, margin=True))
     return victims
 
 
@@ -93,7 +105,10 @@ def sweep(
     actually deleted (or that would be)."""
     done = []
     for victim in select(store, jobs_dir, policy):
-        if not dry_run:
+        if not dry_run and victim.margin:
+            if not store.delete_finished_margin(victim.job_id):
+                continue  # gone already (another sweep)
+        elif not dry_run:
             if not victim.orphan and not store.delete_finished(victim.job_id):
                 continue  # gone already (another sweep)
             discard_job_files(jobs_dir / victim.job_id)
@@ -148,7 +163,13 @@ class Sweeper:
                 continue
             if deleted:
                 freed = sum(v.size for v in deleted)
-                log.info("retention: deleted %d job(s), %d bytes", len(deleted), freed)
+                margins = sum(1 for v in deleted if v.margin)
+                log.info(
+                    "retention: deleted %d job(s), %d margin(s), %d bytes",
+                    len(deleted) - margins,
+                    margins,
+                    freed,
+                )
 
 
 def _age(seconds: float) -> str:

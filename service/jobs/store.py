@@ -74,7 +74,9 @@ CREATE TABLE IF NOT EXISTS margins (
     started_at REAL,
     finished_at REAL,
     error TEXT,
-    report TEXT
+    report TEXT,
+    request_hash TEXT,
+    idempotency_key TEXT
 );
 CREATE INDEX IF NOT EXISTS margins_by_status ON margins (status, seq);
 CREATE TABLE IF NOT EXISTS margin_probes (
@@ -89,8 +91,12 @@ CREATE TABLE IF NOT EXISTS margin_probes (
 
 _MARGIN_COLUMNS = (
     "seq, id, status, request, low, high, precision, levels, parallel, created_at, started_at, "
-    "finished_at, error, report"
+    "finished_at, error, report, request_hash, idempotency_key"
 )
+# Columns added after the margins table first shipped: a store created before gets them at
+# start-up. The key's uniqueness is an index, as ALTER TABLE cannot add a UNIQUE column.
+_MARGIN_ADDED_COLUMNS = {"request_hash": "TEXT", "idempotency_key": "TEXT"}
+_MARGIN_KEY_INDEX = "CREATE UNIQUE INDEX IF NOT EXISTS margins_by_key ON margins (idempotency_key)"
 
 # One row per run of a job on a worker; outcome is NULL while it runs. A Dask rerun of the same
 # attempt after a lost worker is a new row with the same attempt number.
@@ -176,6 +182,8 @@ class MarginRecord:
     finished_at: float | None
     error: str | None
     report: str | None
+    request_hash: str | None
+    idempotency_key: str | None
 
 
 @dataclass(frozen=True)
@@ -234,6 +242,7 @@ class JobStore:
         self._db.execute("PRAGMA foreign_keys=ON")
         self._db.executescript(_ATTEMPT_SCHEMA)
         self._db.executescript(_MARGIN_SCHEMA)
+        _add_margin_columns(self._db)
         self._read_lock = threading.Lock()
         self._reader = _connect(path)
 
@@ -572,19 +581,85 @@ class JobStore:
         parallel: int,
     ) -> MarginRecord:
         """Insert a queued margin (no probes yet: the coordinator asks for the first round)."""
+        return self.submit_margin(request, low, high, precision, levels, parallel)[0]
+
+    def submit_margin(
+        self,
+        request: str,
+        low: float,
+        high: float,
+        precision: float,
+        levels: int,
+        parallel: int,
+        request_hash: str | None = None,
+        idempotency_key: str | None = None,
+        max_queue: int | None = None,
+    ) -> tuple[MarginRecord, bool]:
+        """:meth:`create_margin` with the key rules of :meth:`create`; returns (margin,
+        created). A key already used for the same request returns that margin and False, for
+        another request raises IdempotencyConflict; QueueFull if ``max_queue`` jobs are
+        already queued (checked after the key, so a replay is answered even then)."""
         margin_id = str(uuid.uuid4())
         with self._tx(durable=True) as db:
+            if idempotency_key is not None:
+                row = db.execute(
+                    f"SELECT {_MARGIN_COLUMNS} FROM margins WHERE idempotency_key = ?",
+                    (idempotency_key,),
+                ).fetchone()
+                if row:
+                    margin = _margin_record(row)
+                    if margin.request_hash != request_hash:
+                        raise IdempotencyConflict(idempotency_key)
+                    return margin, False
+            if max_queue is not None:
+                (queued,) = db.execute(
+                    "SELECT COUNT(*) FROM jobs WHERE status = 'queued'"
+                ).fetchone()
+                if queued >= max_queue:
+                    raise QueueFull(queued)
             row = db.execute(
                 "INSERT INTO margins (id, status, request, low, high, precision, levels, parallel,"
-                " created_at) VALUES (?, 'queued', ?, ?, ?, ?, ?, ?, ?)"
+                " created_at, request_hash, idempotency_key)"
+                " VALUES (?, 'queued', ?, ?, ?, ?, ?, ?, ?, ?, ?)"
                 f" RETURNING {_MARGIN_COLUMNS}",
-                (margin_id, request, low, high, precision, levels, parallel, time.time()),
+                (
+                    margin_id,
+                    request,
+                    low,
+                    high,
+                    precision,
+                    levels,
+                    parallel,
+                    time.time(),
+                    request_hash,
+                    idempotency_key,
+                ),
             ).fetchone()
-        return _margin_record(row)
+        return _margin_record(row), True
 
     def get_margin(self, margin_id: str) -> MarginRecord | None:
         rows = self._read(f"SELECT {_MARGIN_COLUMNS} FROM margins WHERE id = ?", (margin_id,))
         return _margin_record(rows[0]) if rows else None
+
+    def margin_page(
+        self, limit: int, before_seq: int | None = None, status: JobStatus | None = None
+    ) -> list[MarginRecord]:
+        """Up to ``limit`` margins newest first, optionally only those older than
+        ``before_seq`` (as :meth:`page` for jobs)."""
+        where: list[str] = []
+        args: list[object] = []
+        if before_seq is not None:
+            where.append("seq < ?")
+            args.append(before_seq)
+        if status is not None:
+            where.append("status = ?")
+            args.append(status.value)
+        clause = f"WHERE {' AND '.join(where)}" if where else ""
+        rows = self._read(
+            f"SELECT {_MARGIN_COLUMNS} FROM margins {clause} ORDER BY seq DESC LIMIT ?",
+            (*args, limit),
+        )
+        return [_margin_record(r) for r in rows]
 
     def active_margins(self) -> list[MarginRecord]:
         """Queued and running margins, oldest first."""
@@ -712,6 +787,36 @@ class JobStore:
                 (job_id,),
             )
             return cur.rowcount == 1
+
+    def finished_margins(self) -> list[tuple[str, float]]:
+        """(id, finished_at) of every succeeded, failed or canceled margin, oldest first."""
+        rows = self._read(
+            "SELECT id, COALESCE(finished_at, created_at) AS t FROM margins"
+            " WHERE status IN ('succeeded', 'failed', 'canceled') ORDER BY t, seq"
+        )
+        return [(str(i), float(str(t))) for i, t in rows]
+
+    def delete_finished_margin(self, margin_id: str) -> bool:
+        """Delete a finished margin's row and its probe rows (never an active margin's); its
+        probe jobs are ordinary jobs, deleted by their own retention. Whether it was deleted."""
+        with self._tx(durable=True) as db:
+            cur = db.execute(
+                "DELETE FROM margins WHERE id = ?"
+                " AND status IN ('succeeded', 'failed', 'canceled')",
+                (margin_id,),
+            )
+            if cur.rowcount != 1:
+                return False
+            db.execute("DELETE FROM margin_probes WHERE margin_id = ?", (margin_id,))
+            return True
+
+
+def _add_margin_columns(db: sqlite3.Connection) -> None:
+    have = {str(row[1]) for row in db.execute("PRAGMA table_info(margins)")}
+    for name, kind in _MARGIN_ADDED_COLUMNS.items():
+        if name not in have:
+            db.execute(f"ALTER TABLE margins ADD COLUMN {name} {kind}")
+    db.execute(_MARGIN_KEY_INDEX)
 
 
 # Retention keeps the probe jobs of margins still in progress: their coordinator reads them.

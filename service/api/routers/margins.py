@@ -8,6 +8,7 @@ its probes round by round and builds the report.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -15,19 +16,29 @@ from datetime import UTC, datetime
 from typing import Annotated, Any
 from uuid import UUID
 
-from fastapi import APIRouter, Depends, FastAPI, HTTPException, Request, Response
+from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query, Request, Response
+from fastapi.exceptions import RequestValidationError
 
 from pcg.errors import InvalidRequest
 from pcg.validate import validate
 from schemas.convert import request_to_input
 from schemas.http import ErrorResponse, ValidationErrorResponse
 from schemas.jobs import JobStatus
-from schemas.margin import MarginReport, MarginRequest
-from schemas.margin_api import Margin, MarginLinks, MarginProbeLinks, MarginProbeState
+from schemas.margin import MarginReport, MarginRequest, Probe
+from schemas.margin_api import (
+    Margin,
+    MarginLinks,
+    MarginList,
+    MarginProbeLinks,
+    MarginProbeState,
+)
 from service.api import disk_full
 from service.api.deps import SchedulerDep, SettingsDep, StoreDep, require_json_body
-from service.jobs.margins import MarginCoordinator, probe_answer
-from service.jobs.store import JobStore, MarginRecord
+
+# The jobs' header rules, cursors and 422 items, so that both resources answer alike.
+from service.api.routers.jobs import IdempotencyKey, _decode_cursor, _encode_cursor, _error
+from service.jobs.margins import MarginCoordinator, ProbeAnswer, probe_answer
+from service.jobs.store import IdempotencyConflict, JobStore, MarginRecord, QueueFull
 from service.settings import Settings
 
 
@@ -80,7 +91,10 @@ _NOT_FOUND: Responses = {404: {"model": ErrorResponse, "description": "No margin
         400: {"model": ErrorResponse, "description": "Unreadable body (not UTF-8 text)."},
         413: {"model": ErrorResponse, "description": "Body over the size limit."},
         415: {"model": ErrorResponse, "description": "The body is not sent as application/json."},
-        422: {"model": ValidationErrorResponse, "description": "Invalid margin request."},
+        422: {
+            "model": ValidationErrorResponse,
+            "description": "Invalid margin request, or an Idempotency-Key used for another one.",
+        },
         429: {
             "model": ErrorResponse,
             "description": "The job queue is full.",
@@ -96,6 +110,7 @@ def submit_margin(
     scheduler: SchedulerDep,
     settings: SettingsDep,
     coordinator: CoordinatorDep,
+    idempotency_key: IdempotencyKey = None,
 ) -> Margin:
     try:
         problem = request_to_input(margin_request.request, settings.limits)
@@ -104,25 +119,62 @@ def submit_margin(
     except InvalidRequest as exc:
         # The base request is a field of the body: name it as such (request.start, ...).
         raise type(exc)(f"request.{exc.field}", exc.reason) from None
+    # As for jobs: the key's request is the whole document, defaults filled in.
+    canonical = json.dumps(margin_request.model_dump(mode="json"), sort_keys=True)
+    digest = hashlib.sha256(canonical.encode()).hexdigest()
     disk_full.ensure_free_space(settings)  # 507 below the free-space floor
-    if store.counts()["queued"] >= settings.max_queue:
+    low, high = margin_request.resolved_range()
+    try:
+        record, created = store.submit_margin(
+            json.dumps(margin_request.model_dump(mode="json", exclude_unset=True)),
+            low,
+            high,
+            margin_request.resolved_precision(),
+            margin_request.levels,
+            _parallel(settings, scheduler),
+            digest,
+            idempotency_key,
+            settings.max_queue,
+        )
+    except QueueFull:
         raise HTTPException(
             status_code=429,
             detail=f"the queue is full ({settings.max_queue} jobs waiting); retry later",
             headers={"Retry-After": str(settings.retry_after)},
-        )
-    low, high = margin_request.resolved_range()
-    record = store.create_margin(
-        json.dumps(margin_request.model_dump(mode="json", exclude_unset=True)),
-        low,
-        high,
-        margin_request.resolved_precision(),
-        margin_request.levels,
-        _parallel(settings, scheduler),
-    )
-    coordinator.notify()
+        ) from None
+    except IdempotencyConflict:
+        raise RequestValidationError(
+            [_error(("header", "Idempotency-Key"), "was already used for a different request")]
+        ) from None
+    if created:
+        coordinator.notify()
     response.headers["Location"] = f"/v1/margins/{record.id}"
     return margin_view(store, record)
+
+
+@router.get(
+    "",
+    summary="List margins, newest first",
+    responses={422: {"model": ValidationErrorResponse, "description": "Invalid query."}},
+)
+def list_margins(
+    store: StoreDep,
+    settings: SettingsDep,
+    limit: Annotated[int | None, Query(ge=1, le=1000, description="Page size.")] = None,
+    cursor: Annotated[
+        str | None, Query(max_length=64, description="next_cursor of the previous page.")
+    ] = None,
+    status: Annotated[JobStatus | None, Query(description="Only margins in this state.")] = None,
+) -> MarginList:
+    size = limit or settings.page_size
+    before = _decode_cursor(cursor) if cursor is not None else None
+    records = store.margin_page(size + 1, before, status)
+    more = len(records) > size
+    records = records[:size]
+    return MarginList(
+        margins=[margin_view(store, r) for r in records],
+        next_cursor=_encode_cursor(records[-1].seq) if more and records else None,
+    )
 
 
 @router.get("/{margin_id}", summary="A margin's state, probes and report", responses=_NOT_FOUND)
@@ -177,10 +229,19 @@ def margin_view(store: JobStore, record: MarginRecord) -> Margin:
     """The API view of a stored margin and its probes so far."""
     spec = MarginRequest.model_validate_json(record.request)
     base = f"/v1/margins/{record.id}"
+    report = None
+    if record.status == JobStatus.succeeded and record.report is not None:
+        report = MarginReport.model_validate_json(record.report)
+    reported = {p.value: p for p in report.probes} if report else {}
     probes = []
     for probe in store.margin_probes(record.id):
         answer = probe_answer(store, probe)
         job = answer.job
+        gone = probe.job_id is not None and job is None
+        if gone and probe.value in reported:
+            # Retention deleted the finished margin's probe job before the margin itself
+            # (a job's age counts from its own finish): the report still has its answer.
+            answer = ProbeAnswer(reported[probe.value].status, _SWEPT, None)
         links = None
         if probe.job_id is not None:
             job_url = f"/v1/jobs/{probe.job_id}"
@@ -194,14 +255,11 @@ def margin_view(store: JobStore, record: MarginRecord) -> Margin:
                 job_id=UUID(probe.job_id) if probe.job_id else None,
                 job_status=job.status if job else None,
                 answer=answer.answer,
-                exchanges=job.exchanges if job and answer.answer == "found" else None,
+                exchanges=_exchanges(answer, reported.get(probe.value)),
                 reason=answer.reason,
                 links=links,
             )
         )
-    report = None
-    if record.status == JobStatus.succeeded and record.report is not None:
-        report = MarginReport.model_validate_json(record.report)
     return Margin(
         id=UUID(record.id),
         status=record.status,
@@ -218,6 +276,17 @@ def margin_view(store: JobStore, record: MarginRecord) -> Margin:
         report=report,
         links=MarginLinks(self=base, cancel=f"{base}/cancel", plot=f"{base}/plot.svg"),
     )
+
+
+_SWEPT = "the probe's plan job was deleted by retention; the answer is the report's"
+
+
+def _exchanges(answer: ProbeAnswer, reported: Probe | None) -> int | None:
+    if answer.answer != "found":
+        return None
+    if answer.job is not None:
+        return answer.job.exchanges
+    return reported.exchanges if reported is not None else None
 
 
 def _parallel(settings: Settings, scheduler: SchedulerDep) -> int:
