@@ -9,6 +9,7 @@ only the sorted triple is examined and its sets are permuted into the other cell
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -172,25 +173,56 @@ def _lp_box(
     a_ub: np.ndarray, b_ub: np.ndarray, lower: np.ndarray, upper: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Smallest and largest s_0, s_1, s_2 over {a_ub (s, z) <= b_ub, lower <= s <= upper}, or
-    None when that is empty: six objectives over one HiGHS model, each warm-started from the
-    last basis."""
+    None when that is empty: up to six objectives over one HiGHS model, each warm-started from
+    the last basis.
+
+    An objective is skipped when an optimum found before it, in this model, already lies on
+    its bound (s_i <= lower_i for a minimum, >= upper_i for a maximum): that point is in the
+    feasible set (within HiGHS's tolerance, as any answer of the LP is), so the skipped LP's
+    optimum is at most lower_i (resp. at least upper_i) and the caller's clamp to the bound
+    makes it lower_i whatever it returned. The LP, feasible (the first one was optimal) and
+    bounded (s is boxed, z only enters the constraints), is optimal. Most bounds of a set
+    are reached this way (about 40% of the LPs on winding60 are skipped). Skipping changes
+    which basis the next LP starts from, so a bound that an LP does tighten can move by the
+    LP's rounding (1e-12 on winding60's sets); the planner's boxes are checked exactly
+    (box_liftable), and a box is at most that much larger, an outer bound still."""
     n_rows, n_cols = a_ub.shape
-    highs = _Highs()
-    highs.setOptionValue("output_flag", False)
-    highs.setOptionValue("presolve", "off")  # five columns: presolve costs more than it saves
+    highs = _reused_highs()
+    highs.clearModel()
     inf = highs.getInfinity()
     free = np.full(n_cols - 3, inf)
     highs.addVars(n_cols, np.concatenate([lower, -free]), np.concatenate([upper, free]))
     starts, columns = _dense_layout(n_rows, n_cols)
     highs.addRows(n_rows, np.full(n_rows, -inf), b_ub, a_ub.size, starts, columns, a_ub.ravel())
-    found = np.empty((2, 3))
+    found = np.stack([lower, upper]).astype(float)
+    reached = np.zeros((2, 3), bool)  # an optimum so far lies on lower_i (row 0), upper_i (1)
     for axis in range(3):
         for side, sign in enumerate((1.0, -1.0)):
+            if reached[side, axis]:
+                continue
             cost = np.zeros(n_cols)
             cost[axis] = sign
             highs.changeColsCost(n_cols, columns[:n_cols], cost)
             highs.run()
             if highs.getModelStatus() != HighsModelStatus.kOptimal:
                 return None
-            found[side, axis] = highs.getSolution().col_value[axis]
+            point = np.asarray(highs.getSolution().col_value[:3])
+            reached[0] |= point <= lower
+            reached[1] |= point >= upper
+            found[side, axis] = point[axis]
     return found[0], found[1]
+
+
+_HIGHS = threading.local()
+
+
+def _reused_highs() -> _Highs:
+    """This thread's HiGHS instance, output and presolve off (options outlive clearModel):
+    building one per set cost about a fifth of the LP time."""
+    highs = getattr(_HIGHS, "instance", None)
+    if highs is None:
+        highs = _Highs()
+        highs.setOptionValue("output_flag", False)
+        highs.setOptionValue("presolve", "off")  # five columns: presolve costs more than it saves
+        _HIGHS.instance = highs
+    return highs

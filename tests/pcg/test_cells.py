@@ -192,3 +192,61 @@ def test_set_bounds_with_the_polygon_memo_are_the_bounds_without(name):
                     np.testing.assert_array_equal(plain[1], memo[1])
     assert found > 10
     assert len(polygons) < looked / 4  # the cells share far fewer polygons than they are
+
+
+def six_fresh_lps(a_ub, b_ub, lower, upper):
+    """The bounding box of {a_ub (s, z) <= b_ub, lower <= s <= upper} the plain way: each of
+    the six objectives on a model of its own (no warm start, nothing skipped), or None."""
+    from highspy._core import HighsModelStatus, _Highs
+
+    n_rows, n_cols = a_ub.shape
+    found = np.empty((2, 3))
+    for axis, (side, sign) in itertools.product(range(3), enumerate((1.0, -1.0))):
+        highs = _Highs()
+        highs.setOptionValue("output_flag", False)
+        inf = highs.getInfinity()
+        free = np.full(n_cols - 3, inf)
+        highs.addVars(n_cols, np.concatenate([lower, -free]), np.concatenate([upper, free]))
+        starts = np.arange(0, a_ub.size, n_cols, dtype=np.int32)
+        columns = np.tile(np.arange(n_cols, dtype=np.int32), n_rows)
+        highs.addRows(n_rows, np.full(n_rows, -inf), b_ub, a_ub.size, starts, columns, a_ub.ravel())
+        cost = np.zeros(n_cols)
+        cost[axis] = sign
+        highs.changeColsCost(n_cols, columns[:n_cols], cost)
+        highs.run()
+        if highs.getModelStatus() != HighsModelStatus.kOptimal:
+            return None
+        found[side, axis] = highs.getSolution().col_value[axis]
+    return np.maximum(lower, found[0]), np.minimum(upper, found[1])
+
+
+@pytest.mark.parametrize("name", ["paper", "bend"])
+def test_lp_box_skipping_reached_bounds_is_the_six_lps(name):
+    """_lp_box (one reused model, objectives skipped once an optimum lies on their bound)
+    clamps to the box of six separate LPs, to the LPs' tolerance, with the same emptiness: on
+    every sorted candidate triple and orientation, with the walls' whole lengths and with
+    random sub-boxes of them (some empty)."""
+    from pcg.cells import _lp_box, _set_lp
+
+    req = example(name)
+    tunnel = tunnel_of(req)
+    rng = np.random.default_rng(7)
+    compared = empty = 0
+    for triple in candidate_triples(tunnel, R):
+        cell = cell_constraints(tunnel, triple, req["friction"], {})
+        for orientation in range(3):
+            a_ub, b_ub = _set_lp(tunnel, cell, orientation, R)
+            lo, hi = cell.lower.astype(float), cell.upper.astype(float)
+            cut = np.sort(rng.uniform(lo, hi, size=(2, 3)), axis=0)
+            for lower, upper in ((lo, hi), (cut[0], cut[1])):
+                expected = six_fresh_lps(a_ub, b_ub, lower, upper)
+                box = _lp_box(a_ub, b_ub, lower, upper)
+                assert (box is None) == (expected is None), (triple, orientation)
+                if box is None or expected is None:
+                    empty += 1
+                    continue
+                compared += 1
+                clamped = np.maximum(lower, box[0]), np.minimum(upper, box[1])
+                np.testing.assert_allclose(clamped[0], expected[0], rtol=0, atol=1e-7)
+                np.testing.assert_allclose(clamped[1], expected[1], rtol=0, atol=1e-7)
+    assert compared > 10 and empty > 5
