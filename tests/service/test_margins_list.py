@@ -10,10 +10,12 @@ two cheap proofs (the cone below its threshold) and keeps one slow margin runnin
 from __future__ import annotations
 
 import os
+import sqlite3
 import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -130,6 +132,8 @@ def test_idempotency_key_as_for_jobs(server: Server) -> None:
     # The same request again, its keys in another order: the same margin, not a new one.
     reordered = dict(reversed(list(REFUSED.items())))
     again = submit(server, reordered, **{"Idempotency-Key": key})
+    spelled = {**REFUSED, "request": {**CONE, "arrangement": "lazy"}}  # a default written out
+    assert submit(server, spelled, **{"Idempotency-Key": key})["id"] == first["id"]
     assert again["id"] == first["id"]
     listed = [m["id"] for m in listing(server, limit=1000)["margins"]]
     assert listed.count(first["id"]) == 1
@@ -175,7 +179,7 @@ def _env() -> dict[str, str]:
 def test_retention_sweeps_finished_margins_and_never_an_active_ones_probes(
     server: Server,
 ) -> None:
-    """Last in the module (it deletes the others' margins)."""
+    """The last of the server's tests (it deletes the others' margins)."""
     proofs = wait_margin(server, submit(server, PROOFS)["id"])
     assert proofs["status"] == "succeeded", proofs
     probe_jobs = [p["job_id"] for p in proofs["probes"]]
@@ -214,3 +218,41 @@ def test_retention_sweeps_finished_margins_and_never_an_active_ones_probes(
 
     resp = server.client.post(f"/v1/margins/{active['id']}/cancel")
     assert resp.status_code == 200 and resp.json()["status"] == "canceled"
+
+
+def test_a_store_from_before_margin_keys_gets_them_and_a_replay_beats_a_full_queue(
+    tmp_path: Path,
+) -> None:
+    """The store alone: a margins table created without the key columns (a data dir of the
+    previous release) gains them at start-up, and the key rules hold on it, a replay being
+    answered even when the queue is full, as for jobs."""
+    from service.jobs.store import IdempotencyConflict, JobStore, QueueFull
+
+    db = tmp_path / "jobs.sqlite3"
+    with sqlite3.connect(db) as raw:  # the margins table as it first shipped
+        raw.execute(
+            "CREATE TABLE margins (seq INTEGER PRIMARY KEY AUTOINCREMENT, id TEXT NOT NULL"
+            " UNIQUE, status TEXT NOT NULL, request TEXT NOT NULL, low REAL NOT NULL, high REAL"
+            " NOT NULL, precision REAL NOT NULL, levels INTEGER NOT NULL, parallel INTEGER NOT"
+            " NULL, created_at REAL NOT NULL, started_at REAL, finished_at REAL, error TEXT,"
+            " report TEXT)"
+        )
+        raw.execute(
+            "INSERT INTO margins (id, status, request, low, high, precision, levels, parallel,"
+            " created_at) VALUES ('old', 'succeeded', '{}', 0.1, 0.9, 0.1, 3, 1, 0)"
+        )
+    store = JobStore(db)
+    try:
+        old = store.get_margin("old")
+        assert old is not None and old.idempotency_key is None
+        margin, created = store.submit_margin("{}", 0.1, 0.9, 0.1, 3, 1, "h1", "k", 10)
+        assert created
+        again, created = store.submit_margin("{}", 0.1, 0.9, 0.1, 3, 1, "h1", "k", 0)
+        assert again.id == margin.id and not created  # max_queue 0: full, yet answered
+        with pytest.raises(IdempotencyConflict):
+            store.submit_margin("{}", 0.1, 0.9, 0.1, 3, 1, "h2", "k", 10)
+        with pytest.raises(QueueFull):
+            store.submit_margin("{}", 0.1, 0.9, 0.1, 3, 1, "h1", "other", 0)
+        assert [m.id for m in store.margin_page(10)] == [margin.id, "old"]
+    finally:
+        store.close()
