@@ -84,6 +84,12 @@ def cube_program(p: int) -> CubeProgram:
     return CubeProgram(problem, c, h, A, absA, b, base, tan, ub)
 
 
+def uses_compiled_program(p: int) -> bool:
+    """Whether sets of p cubes are solved with the compiled cvxpy program (cube_program(p));
+    p = 1 goes to Clarabel directly (_largest_cube), with neither cvxpy nor a compilation."""
+    return p > 1
+
+
 def separation_axis(fset: FeasibleSet) -> int:
     """The liftable axis along which the set is longest (ties to the lower index)."""
     a, b = fset.liftable
@@ -128,7 +134,11 @@ def solve_cubes_checked(
         tunnel.tangent[walls],
         tunnel.length[walls] / radius,
     )
-    solved = _largest_cube(data, max_iter) if p == 1 else _solve_compiled(data, p, max_iter)
+    solved = (
+        _solve_compiled(data, p, max_iter)
+        if uses_compiled_program(p)
+        else _largest_cube(data, max_iter)
+    )
     if solved is None:
         return np.empty((0, 3)), np.empty((0, 3)), True
     c, h = solved

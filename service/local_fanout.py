@@ -75,12 +75,14 @@ def process_context() -> BaseContext:
 def forked_mapper(workers: int, p: int | None = None) -> Mapper:
     """A ``mapper`` for pcg.pipeline.plan running the work units on ``workers`` forked
     processes; results come back in order. With ``p``, the cube program of p cubes per set is
-    compiled first, once, for the workers to inherit."""
+    compiled first, once, for the workers to inherit, where the sets use it: at p = 1 (the
+    automatic mode) they do not, and compiling it (importing cvxpy) took 0.9 s of a fresh
+    ``pcg plan`` process for nothing."""
 
     def mapper(fn: Any, args_list: list[tuple[Any, ...]]) -> Sequence[Any]:
-        if p is not None:
-            from pcg.cubes import cube_program
+        from pcg.cubes import cube_program, uses_compiled_program
 
+        if p is not None and uses_compiled_program(p):
             cube_program(p)
         context = multiprocessing.get_context("fork")
         with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:

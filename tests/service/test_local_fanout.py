@@ -3,6 +3,10 @@ ones stay in one process, and the plan is the same either way."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 from tunnels import STRAIGHT, example, with_mode
 
@@ -56,3 +60,21 @@ def test_one_worker_and_invalid_tunnels_stay_here():
     flat = {**winding, "tunnel": {"walls": [{"start": [0, 0], "end": [0, 0]}] * 2}}
     invalid = _input(flat, 2)
     assert _stays_here(invalid)
+
+
+def test_the_automatic_modes_forked_cells_neither_import_nor_compile_cvxpy():
+    """At p = 1 (the automatic mode) the sets go to Clarabel directly, so the mapper does not
+    compile cube_program(1) for the workers (it imported cvxpy: 0.9 s of a fresh process).
+    A fresh interpreter, since this one may have imported cvxpy already."""
+    script = (
+        "import sys\n"
+        "from service.local_fanout import forked_mapper\n"
+        "assert forked_mapper(2, 1)(abs, [(-1,), (-2,), (-3,)]) == [1, 2, 3]\n"
+        "print('cvxpy' in sys.modules)\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run(
+        [sys.executable, "-c", script], cwd=root, capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "False"
