@@ -7,16 +7,13 @@ to the store and answers 202 at once; the scheduler runs it in a worker process.
 
 from __future__ import annotations
 
-import base64
-import binascii
 import hashlib
 import json
 from datetime import UTC, datetime
 from typing import Annotated, Any, Literal, cast
 from uuid import UUID
 
-from fastapi import APIRouter, Depends, Header, HTTPException, Query, Response
-from fastapi.exceptions import RequestValidationError
+from fastapi import APIRouter, Depends, HTTPException, Query, Response
 from fastapi.responses import FileResponse
 
 from pcg.validate import validate
@@ -27,6 +24,15 @@ from schemas.request import PlanRequest
 from schemas.result import PlanResult
 from service.api import disk_full
 from service.api.deps import SchedulerDep, SettingsDep, StoreDep, require_json_body
+from service.api.params import (
+    IdempotencyKey,
+    PageCursor,
+    PageLimit,
+    decode_cursor,
+    encode_cursor,
+    key_reused,
+    queue_full,
+)
 from service.executors.worker import ARCHIVE_FILE, PLAN_FILE
 from service.jobs.store import AttemptRecord, IdempotencyConflict, JobRecord, QueueFull
 
@@ -39,17 +45,6 @@ _INVALID: Responses = {422: {"model": ValidationErrorResponse, "description": "I
 _NOT_READY: Responses = {
     409: {"model": ErrorResponse, "description": "The job has not succeeded (yet)."}
 }
-
-IdempotencyKey = Annotated[
-    str | None,
-    Header(
-        alias="Idempotency-Key",
-        min_length=1,
-        max_length=200,
-        pattern=r"^[\x21-\x7e]+$",
-        description="Retrying a POST with the same key returns the same job.",
-    ),
-]
 
 
 @router.post(
@@ -96,15 +91,9 @@ def submit_job(
             json.dumps(document), digest, idempotency_key, settings.max_queue
         )
     except QueueFull:
-        raise HTTPException(
-            status_code=429,
-            detail=f"the queue is full ({settings.max_queue} jobs waiting); retry later",
-            headers={"Retry-After": str(settings.retry_after)},
-        ) from None
+        raise queue_full(settings) from None
     except IdempotencyConflict:
-        raise RequestValidationError(
-            [_error(("header", "Idempotency-Key"), "was already used for a different request")]
-        ) from None
+        raise key_reused() from None
     if created:
         scheduler.notify()
     response.headers["Location"] = f"/v1/jobs/{record.id}"
@@ -115,21 +104,19 @@ def submit_job(
 def list_jobs(
     store: StoreDep,
     settings: SettingsDep,
-    limit: Annotated[int | None, Query(ge=1, le=1000, description="Page size.")] = None,
-    cursor: Annotated[
-        str | None, Query(max_length=64, description="next_cursor of the previous page.")
-    ] = None,
+    limit: PageLimit = None,
+    cursor: PageCursor = None,
     status: Annotated[JobStatus | None, Query(description="Only jobs in this state.")] = None,
 ) -> JobList:
     size = limit or settings.page_size
-    before = _decode_cursor(cursor) if cursor is not None else None
+    before = decode_cursor(cursor) if cursor is not None else None
     records = store.page(size + 1, before, status)
     more = len(records) > size
     records = records[:size]
     attempts = store.attempts([r.id for r in records])
     return JobList(
         jobs=[job_view(r, attempts[r.id]) for r in records],
-        next_cursor=_encode_cursor(records[-1].seq) if more and records else None,
+        next_cursor=encode_cursor(records[-1].seq) if more and records else None,
     )
 
 
@@ -255,30 +242,3 @@ def _not_ready(record: JobRecord, what: str) -> str:
 
 def _time(seconds: float) -> datetime:
     return datetime.fromtimestamp(seconds, tz=UTC)
-
-
-SQLITE_MAX_INTEGER = 2**63 - 1
-
-
-def _encode_cursor(seq: int) -> str:
-    return base64.urlsafe_b64encode(f"seq:{seq}".encode()).decode().rstrip("=")
-
-
-def _decode_cursor(cursor: str) -> int:
-    try:
-        text = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
-        kind, _, value = text.partition(":")
-        if kind != "seq" or not (value.isascii() and value.isdigit()):
-            raise ValueError(text)
-        seq = int(value)
-        if seq > SQLITE_MAX_INTEGER:  # SQLite would raise OverflowError: a 500
-            raise ValueError(text)
-        return seq
-    except (ValueError, binascii.Error, UnicodeDecodeError):
-        raise RequestValidationError(
-            [_error(("query", "cursor"), "not a cursor returned by this service")]
-        ) from None
-
-
-def _error(loc: tuple[str, ...], msg: str) -> dict[str, object]:
-    return {"loc": loc, "msg": msg, "type": "value_error"}

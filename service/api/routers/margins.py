@@ -17,7 +17,6 @@ from typing import Annotated, Any
 from uuid import UUID
 
 from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query, Request, Response
-from fastapi.exceptions import RequestValidationError
 
 from pcg.errors import InvalidRequest
 from pcg.validate import validate
@@ -36,7 +35,15 @@ from service.api import disk_full
 from service.api.deps import SchedulerDep, SettingsDep, StoreDep, require_json_body
 
 # The jobs' header rules, cursors and 422 items, so that both resources answer alike.
-from service.api.routers.jobs import IdempotencyKey, _decode_cursor, _encode_cursor, _error
+from service.api.params import (
+    IdempotencyKey,
+    PageCursor,
+    PageLimit,
+    decode_cursor,
+    encode_cursor,
+    key_reused,
+    queue_full,
+)
 from service.jobs.margins import MarginCoordinator, ProbeAnswer, probe_answer
 from service.jobs.store import IdempotencyConflict, JobStore, MarginRecord, QueueFull
 from service.settings import Settings
@@ -137,15 +144,9 @@ def submit_margin(
             settings.max_queue,
         )
     except QueueFull:
-        raise HTTPException(
-            status_code=429,
-            detail=f"the queue is full ({settings.max_queue} jobs waiting); retry later",
-            headers={"Retry-After": str(settings.retry_after)},
-        ) from None
+        raise queue_full(settings) from None
     except IdempotencyConflict:
-        raise RequestValidationError(
-            [_error(("header", "Idempotency-Key"), "was already used for a different request")]
-        ) from None
+        raise key_reused() from None
     if created:
         coordinator.notify()
     response.headers["Location"] = f"/v1/margins/{record.id}"
@@ -160,20 +161,18 @@ def submit_margin(
 def list_margins(
     store: StoreDep,
     settings: SettingsDep,
-    limit: Annotated[int | None, Query(ge=1, le=1000, description="Page size.")] = None,
-    cursor: Annotated[
-        str | None, Query(max_length=64, description="next_cursor of the previous page.")
-    ] = None,
+    limit: PageLimit = None,
+    cursor: PageCursor = None,
     status: Annotated[JobStatus | None, Query(description="Only margins in this state.")] = None,
 ) -> MarginList:
     size = limit or settings.page_size
-    before = _decode_cursor(cursor) if cursor is not None else None
+    before = decode_cursor(cursor) if cursor is not None else None
     records = store.margin_page(size + 1, before, status)
     more = len(records) > size
     records = records[:size]
     return MarginList(
         margins=[margin_view(store, r) for r in records],
-        next_cursor=_encode_cursor(records[-1].seq) if more and records else None,
+        next_cursor=encode_cursor(records[-1].seq) if more and records else None,
     )
 
 

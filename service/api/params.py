@@ -1,0 +1,70 @@
+"""Request parameters the jobs and margins routers share: the ``Idempotency-Key`` header, the
+list pages' ``limit`` and ``cursor``, and the errors they answer with (the contract's 422 and
+429 bodies, the same for both resources)."""
+
+from __future__ import annotations
+
+import base64
+import binascii
+from typing import Annotated
+
+from fastapi import Header, HTTPException, Query
+from fastapi.exceptions import RequestValidationError
+
+from service.settings import Settings
+
+IdempotencyKey = Annotated[
+    str | None,
+    Header(
+        alias="Idempotency-Key",
+        min_length=1,
+        max_length=200,
+        pattern=r"^[\x21-\x7e]+$",
+        description="Retrying a POST with the same key returns the same job (or margin run).",
+    ),
+]
+PageLimit = Annotated[int | None, Query(ge=1, le=1000, description="Page size.")]
+PageCursor = Annotated[
+    str | None, Query(max_length=64, description="next_cursor of the previous page.")
+]
+
+SQLITE_MAX_INTEGER = 2**63 - 1
+
+
+def encode_cursor(seq: int) -> str:
+    return base64.urlsafe_b64encode(f"seq:{seq}".encode()).decode().rstrip("=")
+
+
+def decode_cursor(cursor: str) -> int:
+    try:
+        text = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
+        kind, _, value = text.partition(":")
+        if kind != "seq" or not (value.isascii() and value.isdigit()):
+            raise ValueError(text)
+        seq = int(value)
+        if seq > SQLITE_MAX_INTEGER:  # SQLite would raise OverflowError: a 500
+            raise ValueError(text)
+        return seq
+    except (ValueError, binascii.Error, UnicodeDecodeError):
+        raise RequestValidationError(
+            [field_error(("query", "cursor"), "not a cursor returned by this service")]
+        ) from None
+
+
+def field_error(loc: tuple[str, ...], msg: str) -> dict[str, object]:
+    """One entry of a 422's ``detail``."""
+    return {"loc": loc, "msg": msg, "type": "value_error"}
+
+
+def key_reused() -> RequestValidationError:
+    return RequestValidationError(
+        [field_error(("header", "Idempotency-Key"), "was already used for a different request")]
+    )
+
+
+def queue_full(settings: Settings) -> HTTPException:
+    return HTTPException(
+        status_code=429,
+        detail=f"the queue is full ({settings.max_queue} jobs waiting); retry later",
+        headers={"Retry-After": str(settings.retry_after)},
+    )
