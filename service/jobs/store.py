@@ -322,6 +322,17 @@ class JobStore:
         self, limit: int, before_seq: int | None = None, status: JobStatus | None = None
     ) -> list[JobRecord]:
         """Up to ``limit`` jobs newest first, optionally only those older than ``before_seq``."""
+        return [_record(r) for r in self._page("jobs", _COLUMNS, limit, before_seq, status)]
+
+    def _page(
+        self,
+        table: str,
+        columns: str,
+        limit: int,
+        before_seq: int | None,
+        status: JobStatus | None,
+    ) -> list[tuple[object, ...]]:
+        """Rows of ``table`` (jobs or margins) newest first: a page of a list endpoint."""
         where: list[str] = []
         args: list[object] = []
         if before_seq is not None:
@@ -331,10 +342,9 @@ class JobStore:
             where.append("status = ?")
             args.append(status.value)
         clause = f"WHERE {' AND '.join(where)}" if where else ""
-        rows = self._read(
-            f"SELECT {_COLUMNS} FROM jobs {clause} ORDER BY seq DESC LIMIT ?", (*args, limit)
+        return self._read(
+            f"SELECT {columns} FROM {table} {clause} ORDER BY seq DESC LIMIT ?", (*args, limit)
         )
-        return [_record(r) for r in rows]
 
     def counts(self) -> dict[str, int]:
         rows = self._read("SELECT status, COUNT(*) FROM jobs GROUP BY status")
@@ -646,19 +656,7 @@ class JobStore:
     ) -> list[MarginRecord]:
         """Up to ``limit`` margins newest first, optionally only those older than
         ``before_seq`` (as :meth:`page` for jobs)."""
-        where: list[str] = []
-        args: list[object] = []
-        if before_seq is not None:
-            where.append("seq < ?")
-            args.append(before_seq)
-        if status is not None:
-            where.append("status = ?")
-            args.append(status.value)
-        clause = f"WHERE {' AND '.join(where)}" if where else ""
-        rows = self._read(
-            f"SELECT {_MARGIN_COLUMNS} FROM margins {clause} ORDER BY seq DESC LIMIT ?",
-            (*args, limit),
-        )
+        rows = self._page("margins", _MARGIN_COLUMNS, limit, before_seq, status)
         return [_margin_record(r) for r in rows]
 
     def active_margins(self) -> list[MarginRecord]:
