@@ -94,13 +94,15 @@ def child(case: str, repeat: int) -> None:
     warm = json.loads((ROOT / "pcg" / "examples" / "straight.json").read_text())
     _plan_once({**warm, "cubes_per_cell": "auto"})
     doc = _request(case)
-    seconds, exchanges, stages = [], None, {}
+    seconds, exchanges, runs = [], None, []
     for _ in range(repeat):
         t0 = time.perf_counter()
         out = _plan_once(doc, workers=case.endswith(WITH_WORKERS))
         seconds.append(time.perf_counter() - t0)
         exchanges = out.exchanges if out.status == "found" else out.status
-        stages = dict(out.stats.seconds)
+        runs.append(dict(out.stats.seconds))
+    # The stages of the median run, so that "without certify" is told of the run timed.
+    stages = runs[sorted(range(repeat), key=seconds.__getitem__)[(repeat - 1) // 2]]
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     # Forked cell workers (large tunnels) have their own peak: the largest one, reported beside.
     workers_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
