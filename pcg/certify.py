@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .fibres import FibreTable, expand, fibre_tables
+from .fibres import FibreTable, fibre_tables
 from .model import Certificate, PlanInput, Proof
 from .outer import (
     CoverBoxes,
@@ -38,6 +38,7 @@ from .outer import (
     pair_relation,
     refined_boxes,
 )
+from .runs import expand
 from .tunnel import Tunnel
 from .validate import Endpoints
 

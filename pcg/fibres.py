@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .grid import GridBoxes
+from .runs import expand
 
 # Box numbers, depths and fibre numbers are below M, so 32 bits hold them (a long tunnel's
 # levels have millions of boxes, each with these per-box arrays; int64 doubled their memory).
@@ -115,15 +116,6 @@ def fibre_tables(
         of[boxes] = rank
         tables.append(FibreTable(of, boxes, start, cut))
     return tables
-
-
-def expand(boxes: np.ndarray, lo: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """boxes[lo[i]:lo[i] + counts[i]] for each i, one after the other."""
-    ends = np.cumsum(counts, dtype=np.int64)
-    total = int(ends[-1]) if ends.shape[0] else 0
-    shift = np.repeat(lo - (ends - counts), counts)
-    shift += np.arange(total, dtype=shift.dtype)
-    return boxes[shift]
 
 
 @dataclass

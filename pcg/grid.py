@@ -28,6 +28,7 @@ from .constraints import (
     reach_bound,
     worst_radius_squared,
 )
+from .runs import run_products
 from .tunnel import Tunnel
 
 
@@ -471,16 +472,14 @@ def _set_keys(
     the triple's candidate cells (``where[x]``: the set's cells among them), listed for each
     cell of limb o as the product of the cells of a and of b that pair with it."""
     o, (a, b) = fset.orientation, fset.liftable
-    row_a, col_a = np.nonzero(with_a)  # row-major: by o's cell, then a's
-    per_row_b = with_b.sum(axis=1)
-    _, col_b = np.nonzero(with_b)
-    first_b = np.cumsum(per_row_b) - per_row_b  # where each row of o starts in col_b
-    reps = per_row_b[row_a]  # every (o, a) pair once per b cell of its row
-    step = np.arange(int(reps.sum())) - np.repeat(np.cumsum(reps) - reps, reps)
+    # Each table as compressed rows over o's cells (np.nonzero is row-major).
+    ptr_a, ptr_b = (np.concatenate([[0], np.cumsum(t.sum(axis=1))]) for t in (with_a, with_b))
+    cols_a, cols_b = np.nonzero(with_a)[1], np.nonzero(with_b)[1]
+    rows, cell_a, cell_b = run_products(ptr_a, cols_a, ptr_b, cols_b, np.arange(with_a.shape[0]))
     local = [np.empty(0, np.int64)] * 3
-    local[o] = where[o][np.repeat(row_a, reps)].astype(np.int64)
-    local[a] = where[a][np.repeat(col_a, reps)].astype(np.int64)
-    local[b] = where[b][col_b[np.repeat(first_b[row_a], reps) + step]].astype(np.int64)
+    local[o] = where[o][rows].astype(np.int64)
+    local[a] = where[a][cell_a].astype(np.int64)
+    local[b] = where[b][cell_b].astype(np.int64)
     return (local[0] * shape[1] + local[1]) * shape[2] + local[2]
 
 

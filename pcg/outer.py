@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .constraints import radius_squared
+from .runs import run_products
 from .tunnel import Tunnel, segment_distances
 
 CHECKER_SLACK = 1e-9  # the model's equilibrium slack and reach tolerance, times R
@@ -286,15 +287,12 @@ def enumerate_cover(
         a, b = [x for x in range(3) if x != o]
         (ptr_a, nb_a), (ptr_b, nb_b) = allowed[a], allowed[b]
         centre = np.flatnonzero(axis_ok[:, o])
-        deg_a, deg_b = np.diff(ptr_a)[centre], np.diff(ptr_b)[centre]
         # Centre c's boxes: every allowed neighbour on a (slow) with every one on b (fast).
-        total = deg_a * deg_b
-        c_of = np.repeat(np.arange(centre.shape[0]), total)
-        k = np.arange(c_of.shape[0]) - np.repeat(np.cumsum(total) - total, total)
+        c_of, cell_a, cell_b = run_products(ptr_a, nb_a, ptr_b, nb_b, centre)
         idx = np.empty((c_of.shape[0], 3), dtype=np.int64)
         idx[:, o] = centre[c_of]
-        idx[:, a] = nb_a[ptr_a[centre][c_of] + k // deg_b[c_of]]
-        idx[:, b] = nb_b[ptr_b[centre][c_of] + k % deg_b[c_of]]
+        idx[:, a] = cell_a
+        idx[:, b] = cell_b
         parts.append(idx)
     idx = np.concatenate(parts)
     if not idx.shape[0]:

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .model import Boxes
+from .runs import expand
 
 
 @dataclass
@@ -394,8 +395,7 @@ def _expand_placed(flo, fhi, fpt, fbox, flimb, f_state, f_lift, cubes: CubeIndex
     src = np.repeat(f_state, count)
     placed = np.repeat(f_lift, count)
     third = np.repeat(3 - f_lift - entered, count)
-    slots = np.arange(total) - np.repeat(np.cumsum(count) - count, count) + np.repeat(first, count)
-    box = cubes.neighbours[slots]
+    box = expand(cubes.neighbours, first, count)
     ok = _fits(
         flo[src, third],
         fhi[src, third],
