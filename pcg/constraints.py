@@ -205,7 +205,7 @@ def limb_corner_points(
     tunnel: Tunnel, walls: np.ndarray, lower: np.ndarray, upper: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Planar x and y (N, 2) of the lower and upper end points of N intervals, interval i on
-    wall walls[i]: _corner_distances' arithmetic for one limb."""
+    wall walls[i]."""
     local = np.stack([lower, upper], axis=-1) - tunnel.offset[walls][:, None]
     start, tangent = tunnel.start[walls], tunnel.tangent[walls]
     x = start[:, None, 0] + local * tangent[:, None, 0]
@@ -217,7 +217,7 @@ def corner_distances_of_points(
     points_l: tuple[np.ndarray, np.ndarray], points_m: tuple[np.ndarray, np.ndarray]
 ) -> np.ndarray:
     """Squared distances (N, 2, 2) between the end points (limb_corner_points, (N, 2) each)
-    of limb l and of limb m: _corner_distances' block of that pair of limbs, same operations."""
+    of limb l and of limb m."""
     (xl, yl), (xm, ym) = points_l, points_m
     dx = xl[:, :, None] - xm[:, None, :]
     dy = yl[:, :, None] - ym[:, None, :]
@@ -229,21 +229,15 @@ def _corner_distances(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Squared distances (N, 2, 2) between the two corner points (lower, upper end) of limbs
     0-1, 0-2 and 1-2 of each box."""
-    w = list(walls)
-    ends = np.stack([lower, upper], axis=-1)  # (N, 3, 2)
-    local = ends - tunnel.offset[w][None, :, None]
-    start, tangent = tunnel.start[w], tunnel.tangent[w]
-    # Planar x and y of each limb's two corner points (N, 3, 2), one coordinate at a time
-    # (the same arithmetic as a (N, 3, 2, 2) array, without einsum's overhead).
-    px = start[None, :, None, 0] + local * tangent[None, :, None, 0]
-    py = start[None, :, None, 1] + local * tangent[None, :, None, 1]
-
-    def sq(l: int, m: int) -> np.ndarray:  # (N, 2, 2): ends of limb l against ends of limb m
-        dx = px[:, l, :, None] - px[:, m, None, :]
-        dy = py[:, l, :, None] - py[:, m, None, :]
-        return dx * dx + dy * dy
-
-    return sq(0, 1), sq(0, 2), sq(1, 2)
+    n = lower.shape[0]
+    points = [
+        limb_corner_points(tunnel, np.full(n, walls[x]), lower[:, x], upper[:, x]) for x in range(3)
+    ]
+    return (
+        corner_distances_of_points(points[0], points[1]),
+        corner_distances_of_points(points[0], points[2]),
+        corner_distances_of_points(points[1], points[2]),
+    )
 
 
 def worst_radius_squared(d01: np.ndarray, d02: np.ndarray, d12: np.ndarray) -> np.ndarray:

@@ -219,6 +219,24 @@ def test_some_boxes_are_left_open_by_the_reach_bound():
     assert np.count_nonzero(bound == REACH_OPEN) > 100
 
 
+def direct_corner_distances(tunnel, walls, lower, upper):
+    """The squared distances (N, 2, 2) between the corner points of limbs 0-1, 0-2 and 1-2,
+    written out over all three limbs at once (what _corner_distances computed before it was
+    built from the per-limb helpers the pair tables use)."""
+    w = list(walls)
+    local = np.stack([lower, upper], axis=-1) - tunnel.offset[w][None, :, None]
+    start, tangent = tunnel.start[w], tunnel.tangent[w]
+    px = start[None, :, None, 0] + local * tangent[None, :, None, 0]
+    py = start[None, :, None, 1] + local * tangent[None, :, None, 1]
+
+    def sq(l, m):
+        dx = px[:, l, :, None] - px[:, m, None, :]
+        dy = py[:, l, :, None] - py[:, m, None, :]
+        return dx * dx + dy * dy
+
+    return sq(0, 1), sq(0, 2), sq(1, 2)
+
+
 def random_cells(rng, tunnel, walls, count):
     lower = tunnel.offset[list(walls)] + rng.random((count, 3)) * tunnel.length[list(walls)]
     upper = lower + rng.random((count, 3)) * rng.choice([0.0, 1.0, 30.0], (count, 3))
@@ -247,7 +265,10 @@ def test_pair_values_and_corner_distances_are_the_per_box_floats(name):
                 lower[:, l], upper[:, l], lower[:, m], upper[:, m],
             )  # fmt: skip
             np.testing.assert_array_equal(value, every[:, pair])
-        d01, d02, d12 = _corner_distances(tunnel, walls, lower, upper)
+        d01, d02, d12 = direct_corner_distances(tunnel, walls, lower, upper)
+        mine = _corner_distances(tunnel, walls, lower, upper)
+        for built, direct in zip(mine, (d01, d02, d12), strict=True):
+            np.testing.assert_array_equal(built, direct)
         np.testing.assert_array_equal(corner_distances_of_points(points[0], points[1]), d01)
         np.testing.assert_array_equal(corner_distances_of_points(points[0], points[2]), d02)
         np.testing.assert_array_equal(corner_distances_of_points(points[1], points[2]), d12)
