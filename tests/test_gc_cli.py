@@ -193,7 +193,7 @@ def test_a_gc_killed_mid_sweep_leaves_no_row_without_its_files(data):
 
 def test_the_probe_jobs_of_a_margin_in_progress_are_kept(data, capsys):
     probe = _job(data, "succeeded", age=8 * DAY)
-    margin = data.store.create_margin("{}", 0.1, 0.9, 0.1, 3, 1)
+    margin = data.store.submit_margin("{}", 0.1, 0.9, 0.1, 3, 1)[0]
     assert data.store.add_margin_probes(margin.id, 0, [0.5])
     data.store.attach_probe_job(margin.id, 0.5, probe)
     assert main(["gc", "--data-dir", str(data.path), "--older-than", "7d"]) == 0

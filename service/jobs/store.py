@@ -581,18 +581,6 @@ class JobStore:
 
     # --- design margins -------------------------------------------------------------------
 
-    def create_margin(
-        self,
-        request: str,
-        low: float,
-        high: float,
-        precision: float,
-        levels: int,
-        parallel: int,
-    ) -> MarginRecord:
-        """Insert a queued margin (no probes yet: the coordinator asks for the first round)."""
-        return self.submit_margin(request, low, high, precision, levels, parallel)[0]
-
     def submit_margin(
         self,
         request: str,
@@ -605,10 +593,11 @@ class JobStore:
         idempotency_key: str | None = None,
         max_queue: int | None = None,
     ) -> tuple[MarginRecord, bool]:
-        """:meth:`create_margin` with the key rules of :meth:`create`; returns (margin,
-        created). A key already used for the same request returns that margin and False, for
-        another request raises IdempotencyConflict; QueueFull if ``max_queue`` jobs are
-        already queued (checked after the key, so a replay is answered even then)."""
+        """Insert a queued margin (no probes yet: the coordinator asks for the first round),
+        with the key rules of :meth:`create`; returns (margin, created). A key already used for
+        the same request returns that margin and False, for another request raises
+        IdempotencyConflict; QueueFull if ``max_queue`` jobs are already queued (checked after
+        the key, so a replay is answered even then)."""
         margin_id = str(uuid.uuid4())
         with self._tx(durable=True) as db:
             if idempotency_key is not None:

@@ -295,7 +295,7 @@ def test_a_crash_between_a_probe_job_and_its_row_finds_the_same_job(tmp_path: Pa
 
     db = tmp_path / "jobs.sqlite3"
     store = JobStore(db)
-    record = store.create_margin(json.dumps(MARGIN), 0.4, 0.7, 0.25, 2, 2)
+    record = store.submit_margin(json.dumps(MARGIN), 0.4, 0.7, 0.25, 2, 2)[0]
     coordinator = MarginCoordinator(store, tmp_path / "jobs", DEFAULT_LIMITS, 1, lambda: None)
     coordinator.advance_all()
     probes = store.margin_probes(record.id)
@@ -325,7 +325,7 @@ def test_a_failed_probe_job_makes_its_value_undecided_with_the_reason(tmp_path: 
     from service.jobs.store import JobStore
 
     store = JobStore(tmp_path / "jobs.sqlite3")
-    record = store.create_margin(json.dumps(MARGIN), 0.4, 0.7, 0.25, 2, 2)
+    record = store.submit_margin(json.dumps(MARGIN), 0.4, 0.7, 0.25, 2, 2)[0]
     coordinator = MarginCoordinator(store, tmp_path / "jobs", DEFAULT_LIMITS, 10, lambda: None)
     coordinator.advance_all()
     while (job := store.claim_next()) is not None:
