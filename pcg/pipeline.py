@@ -123,7 +123,7 @@ def plan(
     clock = GridClock.for_budget(problem.options.time_budget, t_start)
     cover = None
     if problem.options.certify != "off":
-        cover, found = _certify(planning, problem, t_start, clock)
+        cover, found = _certify(planning, problem, clock)
     else:
         found = _search(planning, problem, clock)
     if problem.cubes_per_cell == "auto":
@@ -181,34 +181,28 @@ def _search(planning: Planning, problem: PlanInput, clock: GridClock) -> GaitSea
 
 
 def _certify(
-    planning: Planning, problem: PlanInput, t_start: float, clock: GridClock
+    planning: Planning, problem: PlanInput, clock: GridClock
 ) -> tuple[CoverOutcome, GaitSearch]:
     """Search, then refine the outer cover for a bound (or a proof); in the automatic mode,
     while the cover still connects S and T but the grid found no gait, plan again with finer
     tolerances. Returns the cover and the last search result. The search runs here so that
     this function holds its only reference: a retry enumerates its levels after the previous
     result's boxes are freed (a long tunnel's level is most of the plan's memory).
-    ``clock`` keeps the grid levels within the time budget; a retry starts only when it
-    allows the retry's first level (estimated at the plan's first level, see
-    pcg.gridclock)."""
+    ``clock`` holds the plan's deadline: the cover's levels get the time it leaves, the grid
+    levels keep within it, and a retry starts only when it allows the retry's first level
+    (estimated at the plan's first level, see pcg.gridclock)."""
     found = _search(planning, problem, clock)
     options = problem.options
     tunnel, ends, stats = planning.tunnel, planning.ends, planning.stats
     bounded = CoverProblem.of(tunnel, ends, problem)
 
-    def time_left() -> float | None:
-        if options.time_budget is None:
-            return None
-        return options.time_budget - (time.perf_counter() - t_start)
-
     def refine(path: BoxPath | None, previous: CoverOutcome | None) -> CoverOutcome:
         exchanges = len(path.limb) if path is not None else None
         planner_boxes = _grid_boxes_enumerated(stats)
-        left = time_left()
         return refine_cover(
             bounded,
             exchanges=exchanges,
-            budget_seconds=float("inf") if left is None else max(0.0, left),
+            budget_seconds=max(0.0, clock.left()),  # infinite without a time budget
             max_boxes=cover_box_budget(
                 options.certify, planner_boxes, path is not None, options.max_cover_boxes
             ),
