@@ -16,6 +16,7 @@ duplicates summed; an explicit zero of sparse rows kept, a zero of dense rows dr
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -176,24 +177,28 @@ def solve_matrix(
     clarabel_cones = [kinds[kind](size, alpha) for kind, size, alpha in cones]
     n = a.shape[1]
     p = CscMatrix((n, n), np.zeros(0), np.zeros(0, np.int64), np.zeros(n + 1, np.int64))
-    result = None
-    for refine in (False, True):
+
+    def attempt(refine: bool) -> Any:
         settings = clarabel.DefaultSettings()
         settings.verbose = False
-        # Without iterative refinement an iteration took 40% less on the widening of
-        # winding60 (same iterations, objective within 1e-8 relative); a program it does
-        # not solve is solved again with Clarabel's defaults.
         settings.iterative_refinement_enable = refine
         if max_iter is not None:
             settings.max_iter = max_iter
         try:
             solver = clarabel.DefaultSolver(p, np.asarray(q, float), a, b, clarabel_cones, settings)
-            result = solver.solve()
+            return solver.solve()
         except Exception as exc:
             raise SolverFailure(f"Clarabel failed: {exc}") from None
-        if str(result.status) == "Solved":
-            return np.array(result.x), False
+
+    # Without iterative refinement an iteration took 40% less on the widening of winding60
+    # (as many iterations, the objective the same to 1e-8 relative); a program it does not
+    # solve is solved again with Clarabel's defaults.
+    result = attempt(refine=False)
+    if str(result.status) != "Solved":
+        result = attempt(refine=True)
     status = str(result.status)
+    if status == "Solved":
+        return np.array(result.x), False
     if status.startswith("Almost") and "Solved" in status:
         return np.array(result.x), True
     return None, False

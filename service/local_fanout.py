@@ -16,7 +16,6 @@ import os
 import sys
 import threading
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor
 from multiprocessing.context import BaseContext
 from typing import TYPE_CHECKING, Any
 
@@ -73,22 +72,77 @@ def process_context() -> BaseContext:
 
 
 def forked_mapper(workers: int, p: int | None = None) -> Mapper:
-    """A ``mapper`` for pcg.pipeline.plan running the work units on ``workers`` forked
-    processes; results come back in order. With ``p``, the cube program of p cubes per set is
-    compiled first, once, for the workers to inherit, where the sets use it: at p = 1 (the
-    automatic mode) they do not, and compiling it (importing cvxpy) took 0.9 s of a fresh
-    ``pcg plan`` process for nothing."""
+    """A ``mapper`` for pcg.pipeline.plan running the work units on ``workers`` processes:
+    this one and ``workers - 1`` forked from it (_shared_with_forks); results come back in
+    order. With ``p``, the cube program of p cubes per set is compiled first, once, for the
+    workers to inherit, where the sets use it: at p = 1 (the automatic mode) they do not, and
+    compiling it (importing cvxpy) took 0.9 s of a fresh ``pcg plan`` process for nothing."""
 
     def mapper(fn: Any, args_list: list[tuple[Any, ...]]) -> Sequence[Any]:
         from pcg.cubes import cube_program, uses_compiled_program
 
         if p is not None and uses_compiled_program(p):
             cube_program(p)
-        context = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            return list(pool.map(fn, *zip(*args_list, strict=True)))
+        if workers <= 1 or len(args_list) <= 1:
+            return [fn(*args) for args in args_list]
+        return _shared_with_forks(fn, args_list, min(workers, len(args_list)) - 1)
 
     return mapper
+
+
+def _shared_with_forks(fn: Any, args_list: list[tuple[Any, ...]], forks: int) -> list[Any]:
+    """fn over args_list, in order, by this process and ``forks`` processes forked from it,
+    each taking the next unit from one shared counter until none is left. This process works
+    rather than waits, with its caches warm: on winding60 the cells took 0.36 s on a pool of
+    two forked workers and 0.28 s this way. A fork sends its results once it has no unit left
+    (sending each as it came could block it on a full pipe while this process is busy)."""
+    context = multiprocessing.get_context("fork")
+    counter = context.Value("q", 0)
+    n = len(args_list)
+
+    def take() -> int:
+        with counter.get_lock():
+            unit = counter.value
+            counter.value = unit + 1
+        return int(unit)
+
+    def work(pipe: Any) -> None:
+        done: dict[int, Any] = {}
+        try:
+            while (unit := take()) < n:
+                done[unit] = fn(*args_list[unit])
+            pipe.send(("done", done))
+        except BaseException as exc:  # re-raised in the parent
+            pipe.send(("failed", exc))
+        finally:
+            pipe.close()
+
+    pipes, children = [], []
+    try:
+        for _ in range(forks):
+            receive, send = context.Pipe(duplex=False)
+            child = context.Process(target=work, args=(send,), daemon=True)
+            child.start()
+            send.close()
+            pipes.append(receive)
+            children.append(child)
+        results: dict[int, Any] = {}
+        while (unit := take()) < n:
+            results[unit] = fn(*args_list[unit])
+        for receive in pipes:
+            try:
+                kind, value = receive.recv()
+            except EOFError:
+                raise RuntimeError("a forked worker ended without its results") from None
+            if kind == "failed":
+                raise value
+            results.update(value)
+    finally:
+        for child in children:
+            if child.is_alive():
+                child.terminate()
+            child.join()
+    return [results[unit] for unit in range(n)]
 
 
 def local_fanout(problem: PlanInput) -> tuple[PlanInput, Mapper | None]:

@@ -3,11 +3,14 @@ ones stay in one process, and the plan is the same either way."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from tunnels import STRAIGHT, example, with_mode
 
 from pcg.pipeline import plan
@@ -16,6 +19,7 @@ from schemas.request import PlanRequest
 from service.local_fanout import (
     PARALLEL_MIN_WORK,
     estimated_work,
+    forked_mapper,
     local_fanout,
     local_workers,
     plan_locally,
@@ -40,6 +44,42 @@ def test_forked_workers_give_the_same_cubes_and_plan_as_one_process():
     np.testing.assert_array_equal(serial.cubes.lower, forked.cubes.lower)
     np.testing.assert_array_equal(serial.cubes.upper, forked.cubes.upper)
     assert serial.status == forked.status and serial.exchanges == forked.exchanges
+
+
+PARENT = os.getpid()
+
+
+def _slow_pid(unit: int) -> tuple[int, int]:
+    time.sleep(0.02)
+    return unit, os.getpid()
+
+
+def _fails_in_a_fork(unit: int) -> int:
+    time.sleep(0.02)
+    if os.getpid() != PARENT:
+        raise ValueError(f"unit {unit} failed in a fork")
+    return unit
+
+
+def _dies_in_a_fork(unit: int) -> int:
+    time.sleep(0.02)
+    if os.getpid() != PARENT:
+        os._exit(3)
+    return unit
+
+
+def test_the_units_are_shared_by_this_process_and_its_forks_and_come_back_in_order():
+    done = forked_mapper(3)(_slow_pid, [(unit,) for unit in range(30)])
+    assert [unit for unit, _ in done] == list(range(30))
+    pids = {pid for _, pid in done}
+    assert PARENT in pids and len(pids) == 3
+
+
+def test_a_fork_that_fails_or_dies_fails_the_map():
+    with pytest.raises(ValueError, match="failed in a fork"):
+        forked_mapper(2)(_fails_in_a_fork, [(unit,) for unit in range(10)])
+    with pytest.raises(RuntimeError, match="ended without its results"):
+        forked_mapper(2)(_dies_in_a_fork, [(unit,) for unit in range(10)])
 
 
 def test_small_tunnels_are_solved_in_this_process():
