@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,14 +49,20 @@ Route = tuple[list[int], list[int]]
 
 
 def plan_auto(
-    planning: Planning, problem: PlanInput, persist: bool = False, clock: GridClock | None = None
+    planning: Planning,
+    problem: PlanInput,
+    persist: bool = False,
+    clock: GridClock | None = None,
+    on_final_route: Callable[[int], None] | None = None,
 ) -> GaitSearch:
     """Plan on refined grids. ``planning.set_cubes[i]`` holds set i's largest cube (p = 1) as
     (lower, upper) (1, 3) arrays. ``persist``: keep refining where no new cells are reached
     (the outer cover says S and T may still connect), up to the finest level and the box
     limit. ``clock``: the plan's time budget (None: no limit); a level it does not allow to
     start (see pcg.gridclock) ends the refinement with the best gait so far, and
-    ``clock.stopped`` says so."""
+    ``clock.stopped`` says so. ``on_final_route(exchanges)`` is called when a level's search
+    ends a phase's refinement with a gait, before that gait is widened: the gait's exchanges
+    are then known (widening keeps them), though a later phase may still find another."""
     clock = clock or GridClock()
     options = problem.options
     radius = float(problem.robot_radius)
@@ -66,6 +73,9 @@ def plan_auto(
     stats.seconds["search"] = 0.0
     stats.seconds["widen"] = 0.0
     history: list[dict[str, object]] = []
+    stats.detail["grid_levels"] = (
+        history  # filled as the levels go (read by on_final_route's caller)
+    )
     # Phase A lets thin sets hold boxes below the tolerance (widening usually restores it);
     # phase B insists on the tolerance when phase A's widened gait falls short of it.
     # A retry (persist) accepts phase A's gait: it exists because the tolerance was lowered.
@@ -84,7 +94,9 @@ def plan_auto(
             break
         # The previous phase's level goes before this one enumerates (fallback keeps its gait).
         attempt = _Attempt()
-        attempt = _refine(levels, floor, stats, history, planning.report, clock, reserve, persist)
+        attempt = _refine(
+            levels, floor, stats, history, planning.report, clock, reserve, persist, on_final_route
+        )
         if attempt.path is None:
             break
         if attempt.narrowest >= tolerance * (1 - 1e-6):
@@ -97,7 +109,6 @@ def plan_auto(
     if fallback is not None and (chosen.path is None or chosen.narrowest < fallback.narrowest):
         del attempt, chosen  # the phase that lost: free its level before rebuilding
         chosen = _rebuilt(levels, fallback, stats)
-    stats.detail["grid_levels"] = history
     return _gait_search(levels, chosen, tolerance, stats)
 
 
@@ -184,6 +195,12 @@ class _Attempt:
     floor: float = 0.0
     seconds: float = 0.0  # the level's enumeration, search and widening
 
+    @property
+    def exchanges(self) -> int:
+        """The gait's exchanges (an attempt without a gait has none to compare)."""
+        assert self.path is not None
+        return len(self.path.limb)
+
     def without_level_data(self) -> _Attempt:
         return dataclasses.replace(self, boxes=None, search=None)
 
@@ -215,10 +232,11 @@ def _refine(
     clock: GridClock,
     reserve: float = 0.0,
     persist: bool = False,
+    on_final_route: Callable[[int], None] | None = None,
 ) -> _Attempt:
     """Refine the grid until a gait is found (then once more if affordable), refining stops
     reaching new cells, or ``clock`` does not allow the next level (keeping ``reserve``
-    seconds); return the best widened gait of this floor."""
+    seconds); return the best widened gait of this floor (plan_auto tells ``on_final_route``)."""
     best: _Attempt | None = None
     last = _Attempt()
     previous_reach = None
@@ -247,6 +265,12 @@ def _refine(
         last = _Attempt(None, 0.0, boxes, search, h, scale=scale, floor=floor)
         path: BoxPath | None = None
         narrowest = 0.0
+        # Decided before widening, which keeps the gait's limbs (so its exchanges).
+        shorter = route is not None and (best is None or len(route[1]) < best.exchanges)
+        # Refining once more pays while the next grid (about 8x) stays affordable.
+        finest = boxes.index.shape[0] * 8 > EXTRA_LEVEL_BOX_BUDGET or h <= floor
+        if route is not None and on_final_route is not None and (finest or not shorter):
+            on_final_route(best.exchanges if not shorter and best is not None else len(route[1]))
         if route is not None:
             t0 = time.perf_counter()
             path, narrowest = _widened(levels, boxes, grids, route, floor)
@@ -258,11 +282,10 @@ def _refine(
         if path is not None:
             current = _Attempt(path, narrowest, boxes, search, h, scale=scale, floor=floor)
             current.seconds = seconds
-            if best is not None and best.path is not None and len(path.limb) >= len(best.path.limb):
+            if not shorter:
                 break  # refining no longer shortens the gait
             best = current
-            # Keep refining while it pays off and the next grid (about 8x) stays affordable.
-            if boxes.index.shape[0] * 8 > EXTRA_LEVEL_BOX_BUDGET or h <= floor:
+            if finest:
                 break
         else:
             reach = _reached_cells(boxes, search)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -42,6 +44,21 @@ Mapper = Callable[[Callable[..., ChunkResult], list[tuple[Any, ...]]], Sequence[
 (a process pool, a cluster); ``fn`` is pcg.fanout.solve_triples, whose arguments and result
 are plain picklable values."""
 
+
+class Pending(Protocol):
+    """A call started beside the planning process: ``result()`` waits for its value (or raises
+    its exception), ``cancel()`` abandons it."""
+
+    def result(self) -> Any: ...
+
+    def cancel(self) -> None: ...
+
+
+Beside = Callable[[Callable[[], Any]], Pending]
+"""``beside(fn)`` starts ``fn()`` on another core and returns it as Pending. ``fn`` closes over
+the planning process's state (the tunnel, the clock), so it runs in a process forked from this
+one (service.local_fanout.forked_beside) or a thread; its result is picklable."""
+
 # Literal mode: the paper's sub-cube compatibility is a shared projection of positive area.
 LITERAL_MIN_WIDTH_FRACTION = 1e-9
 # While the outer cover connects S and T, the automatic mode retries with footpad tolerances
@@ -59,7 +76,10 @@ def _timed(stats: Stats, stage: str) -> Iterator[None]:
 
 
 def plan(
-    problem: PlanInput, progress: ProgressCallback | None = None, mapper: Mapper | None = None
+    problem: PlanInput,
+    progress: ProgressCallback | None = None,
+    mapper: Mapper | None = None,
+    beside: Beside | None = None,
 ) -> PlanOutput:
     """Plan a 3-2-3 gait from ``problem.start`` to ``problem.target``.
 
@@ -70,6 +90,9 @@ def plan(
     unless a ``mapper`` (see Mapper) is given: the cell work units are then split into
     4 * ``options.workers`` chunks (at least 4) and handed to it, e.g. to run on a process pool
     or a cluster. Plans do not depend on where or in how many units the cells were solved.
+    With ``beside`` (see Beside), the automatic mode starts the outer cover of its final gait
+    there as soon as the gait's exchanges are known, and widens the gait meanwhile (_CoverAhead);
+    the certificate is the same as without it.
     """
     report = progress or (lambda stage, fraction: None)
     stats = Stats(mode=str(problem.cubes_per_cell))
@@ -123,7 +146,7 @@ def plan(
     clock = GridClock.for_budget(problem.options.time_budget, t_start)
     cover = None
     if problem.options.certify != "off":
-        cover, found = _certify(planning, problem, clock)
+        cover, found = _certify(planning, problem, clock, beside)
     else:
         found = _search(planning, problem, clock)
     if problem.cubes_per_cell == "auto":
@@ -174,14 +197,56 @@ def plan(
     )
 
 
-def _search(planning: Planning, problem: PlanInput, clock: GridClock) -> GaitSearch:
+def _search(
+    planning: Planning,
+    problem: PlanInput,
+    clock: GridClock,
+    on_final_route: Callable[[int], None] | None = None,
+) -> GaitSearch:
     if problem.cubes_per_cell == "auto":
-        return auto.plan_auto(planning, problem, clock=clock)
+        return auto.plan_auto(planning, problem, clock=clock, on_final_route=on_final_route)
     return _plan_literal(planning, problem)
 
 
+@dataclass
+class _CoverAhead:
+    """The outer cover, started beside the planner for the gait the automatic mode's final
+    level found, while that gait is widened. Its call is kept with its arguments: it is used
+    only if the plan's own cover call has the same ones (the same exchanges and box budget),
+    so the certificate is the one computed after planning would be. Only the time budget it
+    got may be larger, since it started earlier towards the same deadline."""
+
+    beside: Beside
+    arguments: tuple[Any, ...] | None = None
+    pending: Pending | None = None
+
+    def start(self, call: functools.partial[CoverOutcome]) -> None:
+        self.cancel()
+        self.arguments, self.pending = _cover_arguments(call), self.beside(call)
+
+    def take(self, call: functools.partial[CoverOutcome]) -> CoverOutcome | None:
+        """The cover started for ``call``'s arguments, or None (any other is abandoned)."""
+        if self.pending is None or self.arguments != _cover_arguments(call):
+            self.cancel()
+            return None
+        pending, self.pending = self.pending, None
+        return pending.result()
+
+    def cancel(self) -> None:
+        if self.pending is not None:
+            self.pending.cancel()
+            self.pending = None
+
+
+def _cover_arguments(call: functools.partial[CoverOutcome]) -> tuple[Any, ...]:
+    """What makes two of one plan's first cover calls differ, but the time budget (the cover
+    problem is the plan's own, and a first call continues no earlier cover)."""
+    keywords = call.keywords
+    return (keywords["exchanges"], keywords["max_boxes"], keywords["first_level_max_boxes"])
+
+
 def _certify(
-    planning: Planning, problem: PlanInput, clock: GridClock
+    planning: Planning, problem: PlanInput, clock: GridClock, beside: Beside | None = None
 ) -> tuple[CoverOutcome, GaitSearch]:
     """Search, then refine the outer cover for a bound (or a proof); in the automatic mode,
     while the cover still connects S and T but the grid found no gait, plan again with finer
@@ -190,28 +255,43 @@ def _certify(
     result's boxes are freed (a long tunnel's level is most of the plan's memory).
     ``clock`` holds the plan's deadline: the cover's levels get the time it leaves, the grid
     levels keep within it, and a retry starts only when it allows the retry's first level
-    (estimated at the plan's first level, see pcg.gridclock)."""
-    found = _search(planning, problem, clock)
+    (estimated at the plan's first level, see pcg.gridclock). With ``beside``, the cover of
+    the final level's gait is started there before the gait is widened (_CoverAhead)."""
     options = problem.options
     tunnel, ends, stats = planning.tunnel, planning.ends, planning.stats
     bounded = CoverProblem.of(tunnel, ends, problem)
 
-    def refine(path: BoxPath | None, previous: CoverOutcome | None) -> CoverOutcome:
-        exchanges = len(path.limb) if path is not None else None
+    def cover_call(
+        exchanges: int | None, previous: CoverOutcome | None
+    ) -> functools.partial[CoverOutcome]:
         planner_boxes = _grid_boxes_enumerated(stats)
-        return refine_cover(
+        return functools.partial(
+            refine_cover,
             bounded,
             exchanges=exchanges,
             budget_seconds=max(0.0, clock.left()),  # infinite without a time budget
             max_boxes=cover_box_budget(
-                options.certify, planner_boxes, path is not None, options.max_cover_boxes
+                options.certify, planner_boxes, exchanges is not None, options.max_cover_boxes
             ),
             first_level_max_boxes=options.max_cover_boxes,
             previous=previous,
         )
 
-    planning.report("certify", 0.0)
-    cover = refine(found.path, None)
+    def exchanges_of(path: BoxPath | None) -> int | None:
+        return len(path.limb) if path is not None else None
+
+    ahead = _CoverAhead(beside) if beside is not None else None
+    try:
+        on_final_route = (lambda n: ahead.start(cover_call(n, None))) if ahead else None
+        found = _search(planning, problem, clock, on_final_route)
+        planning.report("certify", 0.0)
+        call = cover_call(exchanges_of(found.path), None)
+        early = ahead.take(call) if ahead is not None else None
+        stats.detail["cover_ahead"] = early is not None
+        cover = early if early is not None else call()
+    finally:
+        if ahead is not None:
+            ahead.cancel()
     fraction = options.min_segment_fraction
     while (
         found.path is None
@@ -228,7 +308,7 @@ def _certify(
         del found
         found = auto.plan_auto(planning, finer, persist=True, clock=clock)
         stats.detail["min_segment_fraction_used"] = fraction
-        cover = refine(found.path, cover)
+        cover = cover_call(exchanges_of(found.path), cover)()
     stats.seconds["certify"] = cover.seconds
     stats.detail["cover_levels"] = cover.history()
     stats.detail["cover_stopped"] = cover.stopped

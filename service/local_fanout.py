@@ -15,7 +15,7 @@ import multiprocessing
 import os
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from multiprocessing.context import BaseContext
 from typing import TYPE_CHECKING, Any
 
@@ -90,6 +90,69 @@ def forked_mapper(workers: int, p: int | None = None) -> Mapper:
     return mapper
 
 
+class ForkedCall:
+    """``fn()`` computed in a process forked when this is made (see pcg.pipeline.Beside)."""
+
+    def __init__(self, fn: Callable[[], Any]) -> None:
+        context = multiprocessing.get_context("fork")
+        self._receive, send = context.Pipe(duplex=False)
+        self._child = context.Process(target=_send_outcome, args=(fn, send), daemon=True)
+        self._child.start()
+        send.close()
+
+    def result(self) -> Any:
+        try:
+            return _received(self._receive)
+        finally:
+            self.cancel()
+
+    def cancel(self) -> None:
+        if self._child.is_alive():
+            self._child.terminate()
+        self._child.join()
+        self._receive.close()
+
+
+class InlineCall:
+    """``fn()`` computed when its result is asked for, where forking is not safe."""
+
+    def __init__(self, fn: Callable[[], Any]) -> None:
+        self._fn = fn
+
+    def result(self) -> Any:
+        return self._fn()
+
+    def cancel(self) -> None:
+        pass
+
+
+def forked_beside(fn: Callable[[], Any]) -> ForkedCall | InlineCall:
+    """pcg.pipeline.plan's ``beside``: a forked process, or this one while it runs other
+    threads (forking those can deadlock the child)."""
+    return ForkedCall(fn) if threading.active_count() == 1 else InlineCall(fn)
+
+
+def _send_outcome(fn: Callable[[], Any], pipe: Any) -> None:
+    """In a fork: send ("done", fn()) or ("failed", its exception) to the parent."""
+    try:
+        pipe.send(("done", fn()))
+    except BaseException as exc:  # re-raised in the parent
+        pipe.send(("failed", exc))
+    finally:
+        pipe.close()
+
+
+def _received(pipe: Any) -> Any:
+    """What a fork sent with _send_outcome: its value, or its exception raised here."""
+    try:
+        kind, value = pipe.recv()
+    except EOFError:
+        raise RuntimeError("a forked worker ended without its results") from None
+    if kind == "failed":
+        raise value
+    return value
+
+
 def _shared_with_forks(fn: Any, args_list: list[tuple[Any, ...]], forks: int) -> list[Any]:
     """fn over args_list, in order, by this process and ``forks`` processes forked from it,
     each taking the next unit from one shared counter until none is left. This process works
@@ -106,42 +169,21 @@ def _shared_with_forks(fn: Any, args_list: list[tuple[Any, ...]], forks: int) ->
             counter.value = unit + 1
         return int(unit)
 
-    def work(pipe: Any) -> None:
+    def work() -> dict[int, Any]:
         done: dict[int, Any] = {}
-        try:
-            while (unit := take()) < n:
-                done[unit] = fn(*args_list[unit])
-            pipe.send(("done", done))
-        except BaseException as exc:  # re-raised in the parent
-            pipe.send(("failed", exc))
-        finally:
-            pipe.close()
-
-    pipes, children = [], []
-    try:
-        for _ in range(forks):
-            receive, send = context.Pipe(duplex=False)
-            child = context.Process(target=work, args=(send,), daemon=True)
-            child.start()
-            send.close()
-            pipes.append(receive)
-            children.append(child)
-        results: dict[int, Any] = {}
         while (unit := take()) < n:
-            results[unit] = fn(*args_list[unit])
-        for receive in pipes:
-            try:
-                kind, value = receive.recv()
-            except EOFError:
-                raise RuntimeError("a forked worker ended without its results") from None
-            if kind == "failed":
-                raise value
-            results.update(value)
+            done[unit] = fn(*args_list[unit])
+        return done
+
+    children = []
+    try:
+        children = [ForkedCall(work) for _ in range(forks)]
+        results = work()
+        for child in children:
+            results.update(child.result())
     finally:
         for child in children:
-            if child.is_alive():
-                child.terminate()
-            child.join()
+            child.cancel()
     return [results[unit] for unit in range(n)]
 
 
@@ -178,4 +220,5 @@ def plan_locally(problem: PlanInput, progress: ProgressCallback | None = None) -
     from pcg.pipeline import plan
 
     problem, mapper = local_fanout(problem)
-    return plan(problem, progress, mapper)
+    # Where the cells fork, the outer cover does too (beside the widening of the gait).
+    return plan(problem, progress, mapper, forked_beside if mapper is not None else None)

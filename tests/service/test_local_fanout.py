@@ -18,7 +18,9 @@ from schemas.convert import request_to_input
 from schemas.request import PlanRequest
 from service.local_fanout import (
     PARALLEL_MIN_WORK,
+    ForkedCall,
     estimated_work,
+    forked_beside,
     forked_mapper,
     local_fanout,
     local_workers,
@@ -118,3 +120,55 @@ def test_the_automatic_modes_forked_cells_neither_import_nor_compile_cvxpy():
     )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "False"
+
+
+def _cover_levels(out) -> list[dict]:
+    return [
+        {k: v for k, v in level.items() if k != "seconds"}
+        for level in out.stats.detail["cover_levels"]
+    ]
+
+
+def test_the_cover_started_beside_the_widening_is_the_one_planning_alone_gives():
+    """plan_locally starts winding60's outer cover in a fork once its final level has a gait,
+    and widens meanwhile: the gait, the certificate and every cover level are those of one
+    process."""
+    winding = example("winding60")
+    alone = plan(_input(winding, 1))
+    beside = plan_locally(_input(winding, 2))
+    assert alone.stats.detail["cover_ahead"] is False
+    assert beside.stats.detail["cover_ahead"] is True
+    assert beside.certificate == alone.certificate and beside.certificate is not None
+    assert _cover_levels(beside) == _cover_levels(alone)
+    assert [s.segments.tolist() for s in beside.steps] == [s.segments.tolist() for s in alone.steps]
+
+
+def test_a_cover_started_for_other_arguments_is_abandoned():
+    """Phase A's gait starts a cover; phase B then enumerates a level of its own, which
+    changes the cover's box budget: the cover started is not the plan's and is not used."""
+    document = {**STRAIGHT, "min_segment_fraction": 0.5, "certify": "bound"}
+    started = []
+
+    def counting(fn):
+        started.append(fn.keywords["exchanges"])
+        return forked_beside(fn)
+
+    alone = plan(_input(document, 1))
+    beside = plan(_input(document, 1), beside=counting)
+    assert started and beside.stats.detail["cover_ahead"] is False
+    assert beside.certificate == alone.certificate and beside.certificate is not None
+    assert _cover_levels(beside) == _cover_levels(alone)
+
+
+def _raises() -> None:
+    raise ValueError("failed beside")
+
+
+def test_a_forked_call_returns_its_value_raises_its_error_and_can_be_abandoned():
+    assert ForkedCall(os.getpid).result() != PARENT
+    with pytest.raises(ValueError, match="failed beside"):
+        ForkedCall(_raises).result()
+    sleeping = ForkedCall(lambda: time.sleep(60))
+    t0 = time.perf_counter()
+    sleeping.cancel()
+    assert time.perf_counter() - t0 < 10
