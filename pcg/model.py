@@ -11,9 +11,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
-if TYPE_CHECKING:  # pcg.search builds on this module
+    # pcg.search builds on this module
     from .search import BoxPath
 
 ProgressCallback = Callable[[str, float], None]

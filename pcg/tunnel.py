@@ -12,13 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .bounds import MAX_COORDINATE
 from .errors import InvalidRequest
-
-MAX_COORDINATE = 1e9
-"""Largest |x| or |y| of a wall end point, in the request's length unit. Past it, float64
-differences of coordinates lose the digits the tolerances need (they are relative to the
-tunnel's length scale, see :mod:`pcg.validate`), and squared lengths of 1e18 are still far from
-overflow; a tunnel that needs larger numbers needs a larger unit."""
 
 SHORTEST_WALL_FRACTION = 1e-9
 """A wall shorter than this fraction of the tunnel's extent (its largest |coordinate| or its

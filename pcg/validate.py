@@ -5,7 +5,7 @@ Magnitudes. The planner's margins are fractions of the tunnel's length scale
 its friction rows are normalised, so a problem scaled by any factor within the bounds below
 plans the same. What float64 cannot hold exactly enough is refused, naming the field:
 
-- coordinates: |x| <= MAX_COORDINATE (1e9, :mod:`pcg.tunnel`), walls longer than 1e-9 of the
+- coordinates: |x| <= MAX_COORDINATE (1e9, :mod:`pcg.bounds`), walls longer than 1e-9 of the
   tunnel's extent;
 - robot_radius <= MAX_ROBOT_RADIUS (1e9); a larger R changes nothing once it exceeds the
   tunnel (it is capped at the diagonal);
@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .bounds import MAX_FRICTION, MAX_ROBOT_RADIUS, MIN_LENGTH_SCALE, MIN_SCALE_FRACTION
 from .constraints import (
     EQUILIBRIUM_MARGIN,
     PAIR_LIMBS,
@@ -40,10 +41,6 @@ from .errors import InfeasiblePosture, InvalidRequest
 from .model import PlanInput
 from .tunnel import Tunnel, WallTriple, build_tunnel, wall_triple
 
-MAX_ROBOT_RADIUS = 1e9
-MAX_FRICTION = 1e6
-MIN_SCALE_FRACTION = 1e-6
-MIN_LENGTH_SCALE = 1e-3
 RANGE_SLACK = 1e-9  # footholds this far (times the length scale) outside [0, L] are clipped
 
 

@@ -19,10 +19,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from pcg.bounds import (
+    MAX_COORDINATE,
+    MAX_FRICTION,
+    MAX_ROBOT_RADIUS,
+    MIN_LENGTH_SCALE,
+    MIN_SCALE_FRACTION,
+)
 from pcg.errors import InvalidRequest
 from pcg.model import PlanOptions
-from pcg.tunnel import MAX_COORDINATE
-from pcg.validate import MAX_FRICTION, MAX_ROBOT_RADIUS, MIN_LENGTH_SCALE, MIN_SCALE_FRACTION
 from schemas.request import PlanRequest
 
 __all__ = [

@@ -18,8 +18,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from pcg.tunnel import MAX_COORDINATE
-from pcg.validate import MAX_FRICTION, MAX_ROBOT_RADIUS
+from pcg.bounds import MAX_COORDINATE, MAX_FRICTION, MAX_ROBOT_RADIUS
 
 Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 """A finite JSON number (integer or float); strings, booleans, NaN and infinities are rejected."""

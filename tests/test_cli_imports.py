@@ -50,7 +50,8 @@ def test_invalid_request_loads_no_solver(tmp_path: Path) -> None:
     request.write_text(json.dumps({"tunnel": 3}), encoding="utf-8")
     code, modules = _loaded(["plan", str(request)], tmp_path)
     assert code == 2
-    assert not (NEVER | {"highspy", "clarabel"}) & _tops(modules)
+    # The schema refuses it before numpy loads (60 ms of the process).
+    assert not (NEVER | {"highspy", "clarabel", "numpy"}) & _tops(modules)
     assert not {"pcg.pipeline", "service.local_fanout", "concurrent.futures.process"} & modules
 
 

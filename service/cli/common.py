@@ -123,7 +123,6 @@ def plan_document(
     overrides the request's field of that name; ``progress(stage, fraction)`` is called as
     the planner's stages run; ``time_budget`` replaces the default budget's seconds."""
     from pcg.errors import PCGError
-    from schemas.convert import output_to_result
     from service.failures import failure_message, is_invalid_request
 
     started = time.perf_counter()
@@ -139,6 +138,8 @@ def plan_document(
         if is_invalid_request(exc):
             return Outcome(EXIT_INVALID, error=str(message))
         return Outcome(EXIT_FAILED, error=f"planner failed: {message}")
+    from schemas.convert import output_to_result
+
     result = output_to_result(output).model_dump(mode="json")
     code = EXIT_OF_STATUS[result["status"]]
     return Outcome(
@@ -153,15 +154,18 @@ def planner_input(
     (schemas.limits; ``time_budget`` seconds instead of the default budget), so the CLI refuses
     what POST /v1/jobs refuses, checked as the service's precheck is, before any solver is
     loaded. Raises ValidationError or pcg.errors.PCGError."""
-    from pcg.validate import validate
-    from schemas.convert import request_to_input
     from schemas.limits import DEFAULT_LIMITS
     from schemas.request import PlanRequest
 
     limits = DEFAULT_LIMITS
     if time_budget is not None:
         limits = dataclasses.replace(limits, time_budget=time_budget)
-    problem = request_to_input(PlanRequest.model_validate(document), limits, workers)
+    # A request the schema refuses is answered before numpy and the planner load (60 ms).
+    request = PlanRequest.model_validate(document)
+    from pcg.validate import validate
+    from schemas.convert import request_to_input
+
+    problem = request_to_input(request, limits, workers)
     validate(problem)
     return problem
 
