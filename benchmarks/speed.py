@@ -100,7 +100,7 @@ def child(case: str, repeat: int) -> None:
         out = _plan_once(doc, workers=case.endswith(WITH_WORKERS))
         seconds.append(time.perf_counter() - t0)
         exchanges = out.exchanges if out.status == "found" else out.status
-        runs.append(dict(out.stats.seconds))
+        runs.append({**out.stats.seconds, "cover_ahead": out.stats.detail.get("cover_ahead")})
     # The stages of the median run, so that "without certify" is told of the run timed.
     stages = runs[sorted(range(repeat), key=seconds.__getitem__)[(repeat - 1) // 2]]
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -310,7 +310,9 @@ def main() -> int:
                     cells.append(f"error {r['error']}")
                     continue
                 cell = f"{_median(r['seconds']):.2f} s ({r['exchanges']} exch)"
-                if "certify" in r["stages"]:  # the baseline had no certificate
+                if r["stages"].get("cover_ahead"):  # beside the widening, in a fork
+                    cell += ", certificate computed beside"
+                elif "certify" in r["stages"]:  # the baseline had no certificate
                     rest = r["stages"]["total"] - r["stages"]["certify"]
                     cell += f", {rest:.2f} s without certify"
                 cells.append(cell)
