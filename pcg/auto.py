@@ -383,43 +383,49 @@ def _reached_cells(boxes: GridBoxes, search: FibreSearch) -> set[tuple[int, int,
 
 
 def _distinct_walls(wall: np.ndarray) -> set[tuple[int, int, int]]:
-    """The distinct wall triples of (M, 3) rows (one integer key per row: np.unique over rows
-    sorts them lexicographically, many times slower)."""
+    """The distinct wall triples of (M, 3) rows: the rows where a run of equal rows starts
+    (a level's boxes come grouped by wall triple, so there are about as many runs as triples;
+    sorting M keys cost 20 ms on winding60's level)."""
     if not wall.shape[0]:
         return set()
-    base = np.int64(wall.max()) + 1
-    keys = (wall[:, 0].astype(np.int64) * base + wall[:, 1]) * base + wall[:, 2]
-    distinct = np.unique(keys)
-    rows = np.stack([distinct // (base * base), distinct // base % base, distinct % base], 1)
-    return {wall_triple(w) for w in rows.tolist()}
+    starts = np.empty(wall.shape[0], bool)
+    starts[0] = True
+    np.not_equal(wall[1:, 0], wall[:-1, 0], out=starts[1:])
+    for x in (1, 2):
+        starts[1:] |= wall[1:, x] != wall[:-1, x]
+    return {wall_triple(w) for w in wall[starts].tolist()}
 
 
 def _search_level(
     boxes: GridBoxes, grids: list[AxisGrid], target: np.ndarray, ends: Endpoints, min_width: float
 ) -> tuple[FibreSearch, Route | None]:
-    point = np.array([g.point_index for g in grids])
-    unmoved = boxes.index == point[None]
+    point = [g.point_index for g in grids]
     # Column by column throughout: a reduction over the rows of an (M, 3) array is several
-    # times slower, and (M, 3) float temporaries would cost 24 bytes a box each.
-    is_start = unmoved[:, 0] & unmoved[:, 1] & unmoved[:, 2]
+    # times slower. What depends on a box's interval on axis a is decided per cell and
+    # gathered by the boxes' cells: their intervals are their cells' (the very floats), and a
+    # gather from a small table costs less than arithmetic on (M,) float columns.
+    cell = [boxes.index[:, a] for a in range(3)]
+    is_start = (cell[0] == point[0]) & (cell[1] == point[1]) & (cell[2] == point[2])
     if not is_start.any():
         return _empty_search(boxes), None
-    start_box = int(np.flatnonzero(is_start)[0])
+    start_box = int(np.argmax(is_start))
     del is_start
-    placeable = boxes.liftable & ~unmoved
-    goal_ok = boxes.liftable & ends.target_liftable[None]
-    inside = np.empty(boxes.liftable.shape, bool)
-    for a in range(3):
-        placeable[:, a] &= boxes.upper[:, a] - boxes.lower[:, a] >= min_width * (1 - 1e-9)
+    shape = boxes.liftable.shape
+    placeable, goal_ok = np.empty(shape, bool), np.empty(shape, bool)
+    inside = []
+    for a, grid in enumerate(grids):
+        wide = grid.upper - grid.lower >= min_width * (1 - 1e-9)
+        wide[point[a]] = False  # a start foothold's cell: lifted from, never placed into
+        placeable[:, a] = boxes.liftable[:, a] & wide[cell[a]]
         tol = 1e-9 * (1 + abs(target[a]))
-        inside[:, a] = (boxes.lower[:, a] - tol <= target[a]) & (
-            target[a] <= boxes.upper[:, a] + tol
-        )
+        holds = (grid.lower - tol <= target[a]) & (target[a] <= grid.upper + tol)
+        inside.append(holds[cell[a]])
     for a in range(3):
-        goal_ok[:, a] &= inside[:, (a + 1) % 3] & inside[:, (a + 2) % 3]
+        goal_ok[:, a] = boxes.liftable[:, a] & inside[(a + 1) % 3] & inside[(a + 2) % 3]
+        goal_ok[:, a] &= bool(ends.target_liftable[a])
         if abs(ends.start[a] - target[a]) <= 1e-9 * (1 + abs(target[a])):
-            goal_ok[:, a] &= ~unmoved[:, a]  # "moving" a limb onto its own foothold
-    del inside, unmoved
+            goal_ok[:, a] &= cell[a] != point[a]  # "moving" a limb onto its own foothold
+    del inside, cell
     search = search_fibres(boxes, start_box, goal_ok, placeable)
     if search.goal_box < 0:
         return search, None

@@ -279,3 +279,15 @@ def test_pair_values_and_corner_distances_are_the_per_box_floats(name):
             assert np.all(radius_[bound == REACH_SURE] <= limit)
             assert np.all(radius_[bound == REACH_NEVER] > limit)
     assert radius > 0
+
+
+@pytest.mark.parametrize("name", ["paper", "random1"])
+def test_a_levels_distinct_wall_triples_are_those_of_its_boxes_in_any_order(name):
+    """pcg.auto reads a level's wall triples off the runs of its (grouped) boxes; the same set
+    as every row's, also with the rows shuffled (more runs)."""
+    boxes = next(b for _, b in levels(name) if b is not None)
+    every = {tuple(int(w) for w in row) for row in boxes.wall.tolist()}
+    assert pcg.auto._distinct_walls(boxes.wall) == every and len(every) > 1
+    shuffled = np.random.default_rng(0).permutation(boxes.wall)
+    assert pcg.auto._distinct_walls(shuffled) == every
+    assert pcg.auto._distinct_walls(boxes.wall[:0]) == set()
