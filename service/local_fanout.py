@@ -128,8 +128,13 @@ class InlineCall:
 
 def forked_beside(fn: Callable[[], Any]) -> ForkedCall | InlineCall:
     """pcg.pipeline.plan's ``beside``: a forked process, or this one while it runs other
-    threads (forking those can deadlock the child)."""
-    return ForkedCall(fn) if threading.active_count() == 1 else InlineCall(fn)
+    threads (forking those can deadlock the child) or when no process can be forked."""
+    if threading.active_count() == 1:
+        try:
+            return ForkedCall(fn)
+        except OSError:  # out of processes or memory: the plan goes on without
+            pass
+    return InlineCall(fn)
 
 
 def _send_outcome(fn: Callable[[], Any], pipe: Any) -> None:
@@ -175,9 +180,13 @@ def _shared_with_forks(fn: Any, args_list: list[tuple[Any, ...]], forks: int) ->
             done[unit] = fn(*args_list[unit])
         return done
 
-    children = []
+    children: list[ForkedCall] = []
     try:
-        children = [ForkedCall(work) for _ in range(forks)]
+        for _ in range(forks):
+            try:
+                children.append(ForkedCall(work))
+            except OSError:  # out of processes or memory: the others do the rest
+                break
         results = work()
         for child in children:
             results.update(child.result())

@@ -172,3 +172,16 @@ def test_a_forked_call_returns_its_value_raises_its_error_and_can_be_abandoned()
     t0 = time.perf_counter()
     sleeping.cancel()
     assert time.perf_counter() - t0 < 10
+
+
+def test_without_a_process_to_fork_the_work_is_done_here(monkeypatch):
+    """Forking fails (no processes or memory left, injected here as os.fork's OSError): the
+    units and the call beside run in this process, and the answers are the same."""
+
+    def no_fork():
+        raise OSError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setattr(os, "fork", no_fork)
+    done = forked_mapper(3)(_slow_pid, [(unit,) for unit in range(6)])
+    assert done == [(unit, PARENT) for unit in range(6)]
+    assert forked_beside(os.getpid).result() == PARENT
