@@ -403,10 +403,13 @@ def _group_boxes(
     cells = [by_wall[x][2][cell.walls[x]][on_wall[x]] for x in range(3)]
     t01, t02, t12 = (codes.table(cell, l, m, on_wall[l], on_wall[m]) for l, m in PAIRS_IN_ORDER)
     shape = (t01.shape[0], t01.shape[1], t02.shape[1])
-    own = [
-        tuple(codes.table(fset.cell, l, m, pos[l], pos[m]) for l, m in PAIRS_IN_ORDER)
-        for _, fset, pos in members
-    ]
+    if len(members) == 1:  # the set's own tables are the triple's (its cells, its rows)
+        own = [(t01, t02, t12)]
+    else:
+        own = [
+            tuple(codes.table(fset.cell, l, m, pos[l], pos[m]) for l, m in PAIRS_IN_ORDER)
+            for _, fset, pos in members
+        ]
     pairs = [_set_pairs(tables, fset) for tables, (_, fset, _) in zip(own, members, strict=True)]
     counts = [int(with_a.sum(axis=1) @ with_b.sum(axis=1)) for with_a, with_b in pairs]
     if sum(counts) > room:
