@@ -129,3 +129,31 @@ def test_an_output_that_is_a_directory_is_refused_and_kept(tmp_path: Path) -> No
     assert [p.name for p in tmp_path.iterdir()] == ["plan.json"]
     missing = tmp_path / "no" / "plan.json"
     assert_refused(pcg("plan", str(STRAIGHT), "--svg", str(missing)), "--svg", missing)
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_a_probe_archive_that_cannot_be_written_exits_2(tmp_path: Path, workers: str) -> None:
+    """``pcg margin --mcap``: each probe writes its archive where it is planned, in this
+    process (one worker) or in a pool's; a full disk there is the command's exit 2 naming the
+    archive, not a probe that "died"."""
+    directory = tmp_path / "archives"
+    proc = pcg(
+        "margin",
+        str(STRAIGHT),
+        "--vary",
+        "friction",
+        "--range",
+        "0.4",
+        "0.5",
+        "--precision",
+        "0.06",
+        "--workers",
+        workers,
+        "--mcap",
+        str(directory),
+        file_size_limit=128,
+    )
+    assert proc.returncode == 2, proc.stderr
+    line = proc.stderr.strip().splitlines()[-1]
+    assert line.startswith(f"--mcap {directory}/friction-") and ": cannot write: " in line, line
+    assert "died" not in proc.stdout + proc.stderr

@@ -32,6 +32,7 @@ from service.cli.common import (
     EXIT_NO_PATH,
     EXIT_OF_STATUS,
     Outcome,
+    OutputError,
     UsageError,
     fail,
     load_request,
@@ -296,6 +297,8 @@ class _Prober:
                             queue.append(value)
                         else:
                             yield ProbeRun(value, 0.0, died=f"its process died twice ({exc})")
+                    except OutputError:
+                        raise  # an output that cannot be written ends the command (exit 2)
                     except Exception as exc:  # e.g. MemoryError: the probe's answer is lost
                         yield ProbeRun(value, 0.0, died=f"{type(exc).__name__}: {exc}")
             if queue:
@@ -370,7 +373,8 @@ def run_probe(
 
         meta = {"written_by": "pcg margin", "planning_seconds": f"{outcome.seconds:.3f}"}
         path = Path(mcap_dir) / f"{vary}-{value:g}.mcap"
-        write_archive(path, probe, outcome.output, outcome.result, meta)
+        with output_errors("--mcap", path):  # exits 2, from a pool's process too
+            write_archive(path, probe, outcome.output, outcome.result, meta)
     return ProbeRun(value, outcome.seconds, result=outcome.result, code=outcome.code)
 
 
