@@ -31,15 +31,20 @@ PageCursor = Annotated[
 SQLITE_MAX_INTEGER = 2**63 - 1
 
 
-def encode_cursor(seq: int) -> str:
-    return base64.urlsafe_b64encode(f"seq:{seq}".encode()).decode().rstrip("=")
+# A cursor names the list it pages ("seq", the jobs' list, as it always did), so that one
+# list's cursor is refused by the other instead of paging it from an unrelated position.
+JOBS_CURSOR, MARGINS_CURSOR = "seq", "margin"
 
 
-def decode_cursor(cursor: str) -> int:
+def encode_cursor(seq: int, kind: str = JOBS_CURSOR) -> str:
+    return base64.urlsafe_b64encode(f"{kind}:{seq}".encode()).decode().rstrip("=")
+
+
+def decode_cursor(cursor: str, kind: str = JOBS_CURSOR) -> int:
     try:
         text = base64.urlsafe_b64decode(cursor + "=" * (-len(cursor) % 4)).decode()
-        kind, _, value = text.partition(":")
-        if kind != "seq" or not (value.isascii() and value.isdigit()):
+        found, _, value = text.partition(":")
+        if found != kind or not (value.isascii() and value.isdigit()):
             raise ValueError(text)
         seq = int(value)
         if seq > SQLITE_MAX_INTEGER:  # SQLite would raise OverflowError: a 500

@@ -126,6 +126,19 @@ def test_bad_list_parameters_are_422_naming_them(
     )
 
 
+def test_a_cursor_of_the_jobs_list_is_not_a_margins_cursor(server: Server) -> None:
+    """Each list refuses the other's cursor (422 naming it) rather than paging from it."""
+    for _ in range(2):
+        submit(server, REFUSED)
+    margins_cursor = listing(server, limit=1)["next_cursor"]
+    jobs = server.client.get("/v1/jobs", params={"limit": 1}).json()
+    assert margins_cursor and jobs["next_cursor"]
+    for path, cursor in (("/v1/margins", jobs["next_cursor"]), ("/v1/jobs", margins_cursor)):
+        resp = server.client.get(path, params={"cursor": cursor})
+        assert resp.status_code == 422, (path, resp.text)
+        assert [item["field"] for item in resp.json()["detail"]] == ["cursor"]
+
+
 def test_idempotency_key_as_for_jobs(server: Server) -> None:
     key = f"margin-key-{time.monotonic_ns()}"
     first = submit(server, REFUSED, **{"Idempotency-Key": key})

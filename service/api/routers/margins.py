@@ -36,6 +36,7 @@ from service.api.deps import SchedulerDep, SettingsDep, StoreDep, require_json_b
 
 # The jobs' header rules, cursors and 422 items, so that both resources answer alike.
 from service.api.params import (
+    MARGINS_CURSOR,
     IdempotencyKey,
     PageCursor,
     PageLimit,
@@ -166,13 +167,13 @@ def list_margins(
     status: Annotated[JobStatus | None, Query(description="Only margins in this state.")] = None,
 ) -> MarginList:
     size = limit or settings.page_size
-    before = decode_cursor(cursor) if cursor is not None else None
+    before = decode_cursor(cursor, MARGINS_CURSOR) if cursor is not None else None
     records = store.margin_page(size + 1, before, status)
     more = len(records) > size
     records = records[:size]
     return MarginList(
         margins=[margin_view(store, r) for r in records],
-        next_cursor=encode_cursor(records[-1].seq) if more and records else None,
+        next_cursor=encode_cursor(records[-1].seq, MARGINS_CURSOR) if more and records else None,
     )
 
 
