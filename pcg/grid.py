@@ -403,6 +403,7 @@ def _group_boxes(
     cells = [by_wall[x][2][cell.walls[x]][on_wall[x]] for x in range(3)]
     t01, t02, t12 = (codes.table(cell, l, m, on_wall[l], on_wall[m]) for l, m in PAIRS_IN_ORDER)
     shape = (t01.shape[0], t01.shape[1], t02.shape[1])
+    own: list[tuple[np.ndarray, ...]]
     if len(members) == 1:  # the set's own tables are the triple's (its cells, its rows)
         own = [(t01, t02, t12)]
     else:
