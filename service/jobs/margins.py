@@ -134,7 +134,8 @@ class MarginCoordinator:
             except Exception as exc:
                 log.exception("margin %s failed", margin.id)
                 error = f"internal error: {type(exc).__name__}: {exc}"
-                self._store.finish_margin(margin.id, JobStatus.failed, None, error)
+                if self._store.finish_margin(margin.id, JobStatus.failed, None, error):
+                    self._notify_jobs()  # its probe jobs were canceled: free their workers
 
     # --- one margin -----------------------------------------------------------------------
 

@@ -710,13 +710,18 @@ class JobStore:
     def finish_margin(
         self, margin_id: str, status: JobStatus, report: str | None, error: str | None
     ) -> bool:
-        """Mark an active margin succeeded (with its report) or failed (with the error)."""
+        """Mark an active margin succeeded (with its report) or failed (with the error). A
+        failed margin's queued or running probe jobs are canceled in the same transaction:
+        their answers would serve nothing (a succeeded one has none left)."""
         with self._tx(durable=True) as db:
+            now = time.time()
             cur = db.execute(
                 "UPDATE margins SET status = ?, finished_at = ?, report = ?, error = ?"
                 " WHERE id = ? AND status IN ('queued', 'running')",
-                (status.value, time.time(), report, error, margin_id),
+                (status.value, now, report, error, margin_id),
             )
+            if cur.rowcount == 1 and status == JobStatus.failed:
+                _cancel_probe_jobs(db, margin_id, now, "canceled: its margin failed")
             return cur.rowcount == 1
 
     def cancel_margin(self, margin_id: str) -> tuple[MarginRecord | None, JobStatus | None]:
@@ -736,12 +741,7 @@ class JobStore:
                     " WHERE id = ?",
                     (now, "canceled on request", margin_id),
                 )
-                db.execute(
-                    "UPDATE jobs SET status = 'canceled', finished_at = ?, error = ?,"
-                    " stage = 'canceled' WHERE status IN ('queued', 'running') AND id IN"
-                    " (SELECT job_id FROM margin_probes WHERE margin_id = ?)",
-                    (now, "canceled with its margin", margin_id),
-                )
+                _cancel_probe_jobs(db, margin_id, now, "canceled with its margin")
             row = db.execute(
                 f"SELECT {_MARGIN_COLUMNS} FROM margins WHERE id = ?", (margin_id,)
             ).fetchone()
@@ -842,3 +842,14 @@ def _margin_record(row: tuple[object, ...]) -> MarginRecord:
     values = list(row)
     values[2] = JobStatus(str(values[2]))
     return MarginRecord(*values)  # type: ignore[arg-type]  # columns match the fields in order
+
+
+def _cancel_probe_jobs(db: sqlite3.Connection, margin_id: str, now: float, reason: str) -> None:
+    """Cancel a margin's queued or running probe jobs (the scheduler stops the workers of the
+    running ones within a tick)."""
+    db.execute(
+        "UPDATE jobs SET status = 'canceled', finished_at = ?, error = ?, stage = 'canceled'"
+        " WHERE status IN ('queued', 'running') AND id IN"
+        " (SELECT job_id FROM margin_probes WHERE margin_id = ?)",
+        (now, reason, margin_id),
+    )

@@ -339,3 +339,38 @@ def test_a_failed_probe_job_makes_its_value_undecided_with_the_reason(tmp_path: 
     assert reasons == {"the probe's plan job failed: time limit exceeded"}
     assert report["ranges"] == [{"low": 0.4, "high": 0.7, "status": "undecided"}]
     store.close()
+
+
+def test_a_margin_failing_internally_cancels_its_probe_jobs(tmp_path: Path) -> None:
+    """The store and coordinator alone: a margin whose coordination fails (here its stored
+    request no longer parses) is failed with the reason, and its queued and running probe
+    jobs are canceled with it, the scheduler told, rather than left to plan for nothing."""
+    from schemas.limits import DEFAULT_LIMITS
+    from service.jobs.margins import MarginCoordinator
+    from service.jobs.store import JobStore
+
+    db = tmp_path / "jobs.sqlite3"
+    store = JobStore(db)
+    record = store.submit_margin(json.dumps(MARGIN), 0.4, 0.7, 0.25, 2, 2)[0]
+    told: list[bool] = []
+    coordinator = MarginCoordinator(
+        store, tmp_path / "jobs", DEFAULT_LIMITS, 10, lambda: told.append(True)
+    )
+    coordinator.advance_all()
+    running = store.claim_next()  # one probe job starts, the other stays queued
+    assert running is not None
+    job_ids = [p.job_id for p in store.margin_probes(record.id)]
+    assert all(job_ids)
+    with sqlite3.connect(db) as raw:
+        raw.execute("UPDATE margins SET request = '{' WHERE id = ?", (record.id,))
+    told.clear()
+    coordinator.advance_all()
+    margin = store.get_margin(record.id)
+    assert margin is not None and margin.status == "failed"
+    assert margin.error is not None and margin.error.startswith("internal error: ")
+    for job_id in job_ids:
+        job = store.get(job_id)
+        assert job is not None and job.status == "canceled", job
+        assert job.error == "canceled: its margin failed"
+    assert told
+    store.close()
