@@ -21,6 +21,7 @@ from pathlib import Path
 import httpx
 import pytest
 from conftest import FINISHED, ROOT, Server, quick_request, slow_request, wait_until
+from test_margins_api import MARGIN
 
 from service.datadir import DataDirUnusable, open_data_dir
 
@@ -313,6 +314,31 @@ def test_the_sweep_deletes_finished_jobs_and_never_queued_or_running_ones(
     assert server.client.get("/v1/jobs").json()["jobs"] == []
     assert list((server.data_dir / "jobs").iterdir()) == []
     assert "retention: deleted" in server.log()
+
+
+def test_the_sweep_deletes_a_finished_margin_a_second_after_it_finished(
+    server_factory, tmp_path: Path
+) -> None:
+    server = server_factory(
+        workers=1, retention_max_age="1s", retention_interval=0.2, min_free_bytes=0
+    )
+    # Both probes refused (the start is infeasible at either value): no job, done at once.
+    refused = {**MARGIN, "range": [0.02, 0.05], "precision": 0.03, "levels": 2}
+    resp = server.client.post("/v1/margins", json=refused)
+    assert resp.status_code == 202, resp.text
+    margin = resp.json()
+    wait_until(
+        lambda: server.client.get(f"/v1/margins/{margin['id']}").json()["status"] == "succeeded",
+        LOADED,
+        "the margin to succeed",
+    )
+    wait_until(
+        lambda: server.client.get(f"/v1/margins/{margin['id']}").status_code == 404,
+        LOADED,
+        "the finished margin swept",
+    )
+    assert server.client.get("/v1/margins").json()["margins"] == []
+    assert "retention: deleted 0 job(s), 1 margin(s)" in server.log()
 
 
 def test_healthz_needs_no_disk_write(floor_server: Server) -> None:
