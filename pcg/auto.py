@@ -12,7 +12,8 @@ Beyond the paper (see the README's algorithm section):
   whole grid is refined, and once more after the first success when affordable, keeping the
   shorter gait (again while it keeps shortening and stays affordable); refinement stops when it
   no longer reaches new cells, with a diagnosis, or when the next level would likely run past
-  the plan's time budget (pcg.gridclock: the rule), with the best gait so far;
+  the plan's time budget (pcg.gridclock: the rule; a level still running when the time is up
+  is abandoned), with the best gait so far;
 - the found gait's segments are then widened by one convex program over the whole gait
   (pcg.widen), so every footpad gets as much tolerance as the feasible sets allow.
 """
@@ -29,7 +30,7 @@ import numpy as np
 from .cells import FeasibleSet
 from .fibres import BOX_DTYPE, FibreSearch, fibre_path, search_fibres
 from .grid import AxisGrid, GridBoxes, axis_grids, enumerate_boxes
-from .gridclock import GridClock
+from .gridclock import GridClock, LevelOutOfTime
 from .model import Boxes, GaitSearch, GraphRecord, PlanInput, ProgressCallback, Stats
 from .planning import Planning
 from .search import BoxPath
@@ -159,8 +160,11 @@ class _Levels:
         radius = float(self.problem.robot_radius)
         return max(COARSEST_CELL_FRACTION * radius * scale, floor)
 
-    def enumerate(self, scale: float, floor: float) -> tuple[list[AxisGrid], GridBoxes | None]:
-        """The level's cells per axis and its boxes (None past ``max_grid_boxes``)."""
+    def enumerate(
+        self, scale: float, floor: float, check: Callable[[], None] | None = None
+    ) -> tuple[list[AxisGrid], GridBoxes | None]:
+        """The level's cells per axis and its boxes (None past ``max_grid_boxes``); ``check``
+        as for enumerate_boxes."""
         h = self.cell(scale, floor)
         needs = _needs(self.sets, self.usable, self.sides, scale, floor, h)
         grids = axis_grids(self.tunnel, h, self.ends.start, self.ends.start_walls, needs)
@@ -170,13 +174,18 @@ class _Levels:
             grids,
             float(self.problem.robot_radius),
             self.problem.options.max_grid_boxes,
+            check,
         )
         return grids, boxes
 
     def search(
-        self, boxes: GridBoxes, grids: list[AxisGrid], floor: float
+        self,
+        boxes: GridBoxes,
+        grids: list[AxisGrid],
+        floor: float,
+        check: Callable[[], None] | None = None,
     ) -> tuple[FibreSearch, Route | None]:
-        return _search_level(boxes, grids, self.ends.target, self.ends, floor)
+        return _search_level(boxes, grids, self.ends.target, self.ends, floor, check)
 
 
 @dataclass
@@ -248,7 +257,12 @@ def _refine(
         h = levels.cell(scale, floor)
         report("cubes", min(0.95, len(history) / (2 * MAX_LEVELS)))
         t_level = t0 = time.perf_counter()
-        grids, boxes = levels.enumerate(scale, floor)
+        try:
+            grids, boxes = levels.enumerate(scale, floor, clock.check)
+        except LevelOutOfTime:  # abandoned, as if not started: the best gait so far stands
+            stats.seconds["cubes"] += time.perf_counter() - t0
+            history.append(_abandoned(h, floor))
+            break
         stats.seconds["cubes"] += time.perf_counter() - t0
         if boxes is None:
             history.append({"cell": h, "floor": floor, "boxes": None, "exchanges": None})
@@ -256,7 +270,12 @@ def _refine(
             break
         report("search", min(0.95, len(history) / (2 * MAX_LEVELS)))
         t0 = time.perf_counter()
-        search, route = levels.search(boxes, grids, floor)
+        try:
+            search, route = levels.search(boxes, grids, floor, clock.check)
+        except LevelOutOfTime:
+            stats.seconds["search"] += time.perf_counter() - t0
+            history.append(_abandoned(h, floor))
+            break
         stats.seconds["search"] += time.perf_counter() - t0
         exchanges = len(route[1]) if route is not None else None
         history.append(
@@ -302,6 +321,11 @@ def _refine(
         del boxes, search
         scale /= 2
     return best if best is not None else last
+
+
+def _abandoned(h: float, floor: float) -> dict[str, object]:
+    """The history entry of a level abandoned when the plan ran out of time."""
+    return {"cell": h, "floor": floor, "boxes": None, "exchanges": None, "stopped": "time_budget"}
 
 
 def _widened(
@@ -397,7 +421,12 @@ def _distinct_walls(wall: np.ndarray) -> set[tuple[int, int, int]]:
 
 
 def _search_level(
-    boxes: GridBoxes, grids: list[AxisGrid], target: np.ndarray, ends: Endpoints, min_width: float
+    boxes: GridBoxes,
+    grids: list[AxisGrid],
+    target: np.ndarray,
+    ends: Endpoints,
+    min_width: float,
+    check: Callable[[], None] | None = None,
 ) -> tuple[FibreSearch, Route | None]:
     point = [g.point_index for g in grids]
     # Column by column throughout: a reduction over the rows of an (M, 3) array is several
@@ -426,7 +455,7 @@ def _search_level(
         if abs(ends.start[a] - target[a]) <= 1e-9 * (1 + abs(target[a])):
             goal_ok[:, a] &= cell[a] != point[a]  # "moving" a limb onto its own foothold
     del inside, cell
-    search = search_fibres(boxes, start_box, goal_ok, placeable)
+    search = search_fibres(boxes, start_box, goal_ok, placeable, check)
     if search.goal_box < 0:
         return search, None
     return search, fibre_path(search)

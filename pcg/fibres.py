@@ -12,6 +12,7 @@ boxes are other boxes, but of the same kind (three cell indices and three liftab
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -133,6 +134,7 @@ def search_fibres(
     start_box: int | np.ndarray,
     goal_ok: np.ndarray,
     placeable: np.ndarray,
+    check: Callable[[], None] | None = None,
 ) -> FibreSearch:
     """goal_ok (M, 3): T can be entered from box m by moving limb a; placeable (M, 3): limb a
     may be placed into box m (liftable and a regular, wide enough cell). ``start_box`` may be
@@ -157,6 +159,8 @@ def search_fibres(
     depth[frontier] = 0
     d = 0
     while frontier.size:
+        if check is not None:
+            check()  # the plan's deadline (pcg.gridclock), once per depth
         hits = frontier[goal_any[frontier]]
         if hits.size:
             box = int(hits.min())

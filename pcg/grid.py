@@ -10,6 +10,7 @@ represented exactly.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -154,6 +155,11 @@ CODE_MAYBE = CODE_KEPT | CODE_EXACT
 # Pair code entries (and exact radii) computed at once: temporaries that stay in cache.
 CHUNK = 1 << 15
 
+
+def _no_check() -> None:
+    """The default ``check`` of enumerate_boxes: no deadline."""
+
+
 PAIRS_IN_ORDER = ((0, 1), (0, 2), (1, 2))  # limbs l < m of pairs 2, 1, 0
 PairKey = tuple[int, int, int, int, bytes]  # limbs l < m, their walls, the pair's rows
 
@@ -227,9 +233,10 @@ class _PairCodes:
             span[0], span[1] = min(span[0], int(pos_l[0])), max(span[1], int(pos_l[-1]))
             span[2], span[3] = min(span[2], int(pos_m[0])), max(span[3], int(pos_m[-1]))
 
-    def build(self) -> None:
+    def build(self, check: Callable[[], None] = _no_check) -> None:
         """Compute every requested table: the entries of all tables one after the other
-        (each row-major), CHUNK at a time whatever the tables' sizes."""
+        (each row-major), CHUNK at a time whatever the tables' sizes (``check()`` before
+        each chunk)."""
         keys = list(self.spans)
         spans = [self.spans[k] for k in keys]
         shapes = [(s[1] - s[0] + 1, s[3] - s[2] + 1) for s in spans]
@@ -260,6 +267,7 @@ class _PairCodes:
         total = int(ends[-1]) if keys else 0
         codes = np.empty(total, np.uint8)
         for e0 in range(0, total, CHUNK):
+            check()
             entry = np.arange(e0, min(e0 + CHUNK, total), dtype=np.int64)
             table = np.searchsorted(ends, entry, side="right")
             codes[e0 : e0 + entry.size] = self._codes(entry - starts[table], table, per_table)
@@ -315,14 +323,21 @@ Member = tuple[int, FeasibleSet, list[np.ndarray]]
 
 
 def enumerate_boxes(
-    tunnel: Tunnel, sets: list[FeasibleSet], grids: list[AxisGrid], radius: float, max_boxes: int
+    tunnel: Tunnel,
+    sets: list[FeasibleSet],
+    grids: list[AxisGrid],
+    radius: float,
+    max_boxes: int,
+    check: Callable[[], None] | None = None,
 ) -> GridBoxes | None:
     """All grid boxes lying in some gait-feasible set; None when more than ``max_boxes`` (or
-    the sets hold more than 4 * max_boxes boxes in all).
+    the sets hold more than 4 * max_boxes boxes in all). ``check()`` is called between chunks
+    of the work (pcg.gridclock.GridClock.check raises there once the plan is out of time).
 
     Boxes come grouped by wall triple (in the order the sets first give it a box), each group
     in lexicographic order of its cell indices. A box is kept when it lets at least two limbs
     be lifted; which ones is decided exactly as box_liftable decides it (_group_boxes)."""
+    check = check or _no_check
     margin = EQUILIBRIUM_MARGIN * radius
     by_wall = [_cells_by_wall(g) for g in grids]
     codes = _PairCodes(tunnel, grids, by_wall, radius, margin)
@@ -347,10 +362,11 @@ def enumerate_boxes(
         for cell in {id(c): c for c in (fset.cell, members[0][1].cell)}.values():
             for l, m in PAIRS_IN_ORDER:
                 codes.request(cell, l, m, pos[l], pos[m])
-    codes.build()
+    codes.build(check)
     parts: list[tuple[int, tuple[int, int, int], np.ndarray, np.ndarray]] = []
     total = sure = 0
     for walls, members in groups.items():
+        check()
         grouped = _group_boxes(codes, by_wall, members, 4 * max_boxes - total)
         if grouped is None:
             return None
@@ -372,6 +388,7 @@ def enumerate_boxes(
         [part[3] for part in parts],
         radius,
         max_boxes,
+        check,
     )
 
 
@@ -502,6 +519,7 @@ def _kept_boxes(
     code_parts: list[np.ndarray],
     radius: float,
     max_boxes: int,
+    check: Callable[[], None] = _no_check,
 ) -> GridBoxes | None:
     """The GridBoxes of the groups' boxes that let two limbs be lifted: the CODE_EXACT ones
     get box_reach_radius's exact radius (same corner points and operations, all groups at
@@ -516,6 +534,7 @@ def _kept_boxes(
     limit = radius * (1 - REACH_MARGIN)
     points = [limb_corner_points(tunnel, g.wall, g.lower, g.upper) for g in grids]
     for c0 in range(0, exact.size, CHUNK):
+        check()
         rows = exact[c0 : c0 + CHUNK]
         corner = [(points[x][0][index[rows, x]], points[x][1][index[rows, x]]) for x in range(3)]
         d01 = corner_distances_of_points(corner[0], corner[1])

@@ -1,7 +1,7 @@
 """The automatic mode's share of a plan's time budget: whether the next grid level may start.
 
-The grid is refined level by level (pcg.auto), and a level is not interrupted once started,
-so the budget is kept by not starting a level that would likely run past it. The rule:
+The grid is refined level by level (pcg.auto), and the budget is kept first by not starting a
+level that would likely run past it. The rule:
 
 - a level within a refinement is estimated at ``LEVEL_GROWTH`` times the previous level's
   seconds (every level halves every cell: about 8x the boxes, and the time grows with them);
@@ -12,7 +12,10 @@ so the budget is kept by not starting a level that would likely run past it. The
   kept to build phase A's level again, should phase B end without a better gait).
 
 A level that may not start stops the refinement with the best attempt so far, and the clock
-remembers it (``stopped``), for ``stats.detail.grid_stopped``.
+remembers it (``stopped``), for ``stats.detail.grid_stopped``. An estimate can be wrong (the
+plan's first level has none at all), so a level also checks the clock as it goes (``check``,
+between its chunks of work) and is abandoned, as if it had not started, once the deadline has
+passed: a plan then ends within about a chunk's time of its budget, not a level's.
 """
 
 from __future__ import annotations
@@ -22,6 +25,10 @@ import time
 from dataclasses import dataclass
 
 LEVEL_GROWTH = 8.0
+
+
+class LevelOutOfTime(Exception):
+    """The plan's deadline passed while a grid level was being built or searched."""
 
 
 @dataclass
@@ -62,6 +69,12 @@ class GridClock:
             return True
         self.stopped = True
         return False
+
+    def check(self) -> None:
+        """Raise LevelOutOfTime once the deadline has passed (remembered in ``stopped``)."""
+        if self.deadline is not None and time.perf_counter() > self.deadline:
+            self.stopped = True
+            raise LevelOutOfTime
 
     def level_done(self, seconds: float) -> None:
         """Record a finished level's ``seconds`` (the first one sizes later refinements)."""

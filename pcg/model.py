@@ -68,8 +68,9 @@ class PlanOptions:
         grid level, or a finer-tolerance retry, that would likely run past it (the rule is in
         pcg.gridclock; ``stats.detail["grid_stopped"]`` says when it stopped one), and
         certification stops refining before it would run past it. A plan stopped without a
-        gait or a proof is "undecided" with reason "time_budget"; one level may still overrun
-        the budget, as a level is not interrupted.
+        gait or a proof is "undecided" with reason "time_budget". A level still running when
+        the time is up is abandoned (it checks the clock as it goes), so a plan ends within
+        about a chunk of a level's work, and the certification's cheapest level, of its budget.
     max_states : int
         The literal mode's implicit search stops after this many states.
     solver_max_iter : int or None

@@ -65,7 +65,7 @@ def levels(name: str) -> list[tuple[tuple, grid.GridBoxes | None]]:
 
     def record(*args):
         boxes = real(*args)
-        calls.append((args, boxes))
+        calls.append((args[:5], boxes))  # without the plan's clock check
         return boxes
 
     with pytest.MonkeyPatch.context() as patch:

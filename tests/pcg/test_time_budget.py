@@ -18,8 +18,8 @@ from tunnels import GAP, example
 
 from service.cli import main
 
-# The budget is checked between levels, so one level (and the certification's cheapest level)
-# may run past it: far less than this, and far less than the whole refinement.
+# A level checks the budget as it goes (and is abandoned past it); what may run past it is a
+# chunk of a level's work and the certification's cheapest level: far less than this.
 SLACK_SECONDS = 1.0
 
 NEEDS_REFINEMENT = {**example("paper"), "cubes_per_cell": "auto", "min_segment_fraction": 0.3}
@@ -74,3 +74,16 @@ def test_pcg_plan_takes_a_time_budget(tmp_path: Path, capsys: pytest.CaptureFixt
         assert main([*args, "--time-budget", bad]) == 2
         err = capsys.readouterr().err
         assert err.startswith("time_budget: --time-budget ") and err.count("\n") == 1
+
+
+def test_a_level_running_when_the_time_runs_out_is_abandoned() -> None:
+    """The cone at friction 0.185: its first grid level alone takes about 3 s (thin sets get
+    very fine cells), with nothing to estimate it by. With a budget of 1 s the level is
+    abandoned when the time runs out, not finished."""
+    budget = 1.0
+    request = {**example("cone"), "friction": 0.185, "cubes_per_cell": "auto"}
+    output, result = run(request, time_budget=budget)
+    assert output.stats.seconds["total"] <= budget + SLACK_SECONDS
+    assert output.stats.detail["grid_stopped"] == "time_budget"
+    assert output.stats.detail["grid_levels"][-1]["stopped"] == "time_budget"
+    assert result["status"] == "undecided" and result["undecided"]["reason"] == "time_budget"
