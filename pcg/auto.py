@@ -74,9 +74,8 @@ def plan_auto(
     stats.seconds["search"] = 0.0
     stats.seconds["widen"] = 0.0
     history: list[dict[str, object]] = []
-    stats.detail["grid_levels"] = (
-        history  # filled as the levels go (read by on_final_route's caller)
-    )
+    # Filled as the levels go (the caller of on_final_route reads it).
+    stats.detail["grid_levels"] = history
     # Phase A lets thin sets hold boxes below the tolerance (widening usually restores it);
     # phase B insists on the tolerance when phase A's widened gait falls short of it.
     # A retry (persist) accepts phase A's gait: it exists because the tolerance was lowered.

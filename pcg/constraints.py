@@ -181,7 +181,8 @@ def pair_margin_values(
     for any box with these two intervals (tests/pcg/test_grid_tables.py checks it)."""
     centre_l, half_l = 0.5 * (lower_l + upper_l), 0.5 * (upper_l - lower_l)
     centre_m, half_m = 0.5 * (lower_m + upper_m), 0.5 * (upper_m - lower_m)
-    worst = np.full(np.shape(centre_l), -np.inf)
+    # The arguments may also broadcast (limb l's intervals down, limb m's across: a table).
+    worst = np.full(np.broadcast_shapes(np.shape(centre_l), np.shape(centre_m)), -np.inf)
     for r in range(4):
         value = (rows_l[r] * centre_l + rows_m[r] * centre_m) + (
             half_l * np.abs(rows_l[r]) + half_m * np.abs(rows_m[r])

@@ -154,6 +154,9 @@ CODE_EXACT = _TWO_BRACED & (_CODES >= 8) & (_CODES < 16)  # reach open, two pair
 CODE_MAYBE = CODE_KEPT | CODE_EXACT
 # Pair code entries (and exact radii) computed at once: temporaries that stay in cache.
 CHUNK = 1 << 15
+# A pair table this large is computed by itself, its rows' terms broadcast against its
+# columns' (a few dozen numpy calls per CHUNK entries, far fewer than its entries' gathers).
+BROADCAST_MIN_ENTRIES = 4 * CHUNK
 
 
 def _no_check() -> None:
@@ -177,7 +180,7 @@ def _member_values(
     the feasible sets' own test of their two pairs, max(c lo, c hi) per limb plus the constant,
     with the very floats of that formula."""
     (l_lo, l_hi), (m_lo, m_hi) = ends_l, ends_m
-    ok = np.ones(l_lo.shape, bool)
+    ok = np.ones(np.broadcast_shapes(l_lo.shape, m_lo.shape), bool)  # (N,), or a table's
     for r in range(4):
         # max(c lo, c hi) is one of the two products: by the sign of c, rounding being monotone.
         term_l = rows_l[r] * np.where(rows_l[r] > 0, l_hi, l_lo)
@@ -234,15 +237,18 @@ class _PairCodes:
             span[2], span[3] = min(span[2], int(pos_m[0])), max(span[3], int(pos_m[-1]))
 
     def build(self, check: Callable[[], None] = _no_check) -> None:
-        """Compute every requested table: the entries of all tables one after the other
-        (each row-major), CHUNK at a time whatever the tables' sizes (``check()`` before
-        each chunk)."""
+        """Compute every requested table (``check()`` before each chunk of work): the small
+        ones' entries one after the other (each row-major), CHUNK at a time whatever their
+        sizes; a table of BROADCAST_MIN_ENTRIES or more by itself, its rows' and columns'
+        terms broadcast (_broadcast_table)."""
         keys = list(self.spans)
         spans = [self.spans[k] for k in keys]
         shapes = [(s[1] - s[0] + 1, s[3] - s[2] + 1) for s in spans]
         sizes = np.array([r * c for r, c in shapes], np.int64)
-        ends = np.cumsum(sizes)
-        starts = ends - sizes
+        large = sizes >= BROADCAST_MIN_ENTRIES
+        flat_sizes = np.where(large, 0, sizes)  # the large tables take no entry below
+        ends = np.cumsum(flat_sizes)
+        starts = ends - flat_sizes
         n = self.cells_per_axis
         # Per table: its columns, where its rows and columns start in self.order, its limbs
         # and its pair's rows.
@@ -272,11 +278,54 @@ class _PairCodes:
             table = np.searchsorted(ends, entry, side="right")
             codes[e0 : e0 + entry.size] = self._codes(entry - starts[table], table, per_table)
         for j, key in enumerate(keys):
-            self.tables[key] = (
-                codes[starts[j] : ends[j]].reshape(shapes[j]),
-                spans[j][0],
-                spans[j][2],
-            )
+            if large[j]:
+                values = self._broadcast_table(j, shapes[j], per_table, check)
+            else:
+                values = codes[starts[j] : ends[j]].reshape(shapes[j])
+            self.tables[key] = (values, spans[j][0], spans[j][2])
+
+    def _broadcast_table(
+        self,
+        j: int,
+        shape: tuple[int, int],
+        per_table: dict[str, np.ndarray],
+        check: Callable[[], None],
+    ) -> np.ndarray:
+        """Table j's codes (shape), a block of rows at a time: the same operations as _codes,
+        on the rows' terms broadcast against the columns' (so the very floats), without
+        gathering the cells and the pair's rows again for every entry. The thin sets of a
+        threshold probe ask for tables of millions of entries (the cone at friction 0.185:
+        54 million in 84 tables)."""
+        n_rows, n_cols = shape
+        cl = self.order[per_table["first_l"][j] + np.arange(n_rows)]
+        cm = self.order[per_table["first_m"][j] + np.arange(n_cols)]
+        rows_l = per_table["rows_l"][:, j, None, None]  # (4, 1, 1): each row's coefficient
+        rows_m = per_table["rows_m"][:, j, None, None]
+        const = per_table["const"][:, j, None, None]
+        ends_m = (self.lower[cm][None], self.upper[cm][None])
+        x_m = [x[cm][None] for x in self.x]
+        y_m = [y[cm][None] for y in self.y]
+        bit = np.uint8(3 - per_table["l_axis"][j] - per_table["m_axis"][j])
+        out = np.empty(shape, np.uint8)
+        step = max(1, CHUNK // n_cols)
+        for r0 in range(0, n_rows, step):
+            check()
+            rows = cl[r0 : r0 + step]
+            ends_l = (self.lower[rows][:, None], self.upper[rows][:, None])
+            braced = pair_margin_values(rows_l, rows_m, const, *ends_l, *ends_m) < -self.margin
+            member = _member_values(rows_l, rows_m, const, ends_l, ends_m, self.margin)
+            longest = np.zeros((rows.size, n_cols))
+            for end_l in (0, 1):
+                x_l, y_l = self.x[end_l][rows][:, None], self.y[end_l][rows][:, None]
+                for end_m in (0, 1):
+                    dx = x_l - x_m[end_m]
+                    dy = y_l - y_m[end_m]
+                    np.maximum(longest, dx * dx + dy * dy, out=longest)
+            code = braced.astype(np.uint8) << bit
+            code |= REACH_BITS[reach_bound(longest, self.limit)]
+            code |= member.astype(np.uint8) << (bit + 5)  # MEMBER_BIT << p
+            out[r0 : r0 + step] = code
+        return out
 
     def _codes(
         self, entry: np.ndarray, table: np.ndarray, per_table: dict[str, np.ndarray]

@@ -14,9 +14,13 @@ import dataclasses
 import numpy as np
 from plan_checker import check_plan
 
+from pcg.cells import candidate_triples
+from pcg.fanout import expand, solve_triples
 from pcg.model import PlanInput, PlanOptions, PlanOutput, Stats, Step
 from pcg.pipeline import plan
+from pcg.planning import Planning
 from pcg.tunnel import Tunnel, build_tunnel
+from pcg.validate import planning_radius, validate
 from schemas import convert
 from schemas.request import PlanRequest
 
@@ -104,3 +108,17 @@ def sets_and_cubes(request: dict, p: int):
     chunk = solve_triples(walls_array(request), mu, radius, candidate_triples(tunnel, radius), p)
     sets, cubes = expand(tunnel, mu, chunk.solutions)
     return tunnel, sets, cubes
+
+
+def planning_before_auto(problem: PlanInput) -> tuple[PlanInput, Planning]:
+    """The planner's state before the automatic mode runs, as pcg.pipeline.plan builds it."""
+    tunnel, ends = validate(problem)
+    radius = planning_radius(tunnel, float(problem.robot_radius))
+    problem = dataclasses.replace(problem, robot_radius=radius)
+    walls = np.asarray(problem.walls, float)
+    triples = candidate_triples(tunnel, radius)
+    result = solve_triples(walls, float(problem.friction), radius, triples, 1, None)
+    solutions = sorted(result.solutions, key=lambda s: (s.triple, s.orientation))
+    sets, set_cubes = expand(tunnel, float(problem.friction), solutions)
+    stats = Stats(mode="auto", seconds={"cubes": 0.0})
+    return problem, Planning(tunnel, sets, set_cubes, ends, stats, lambda stage, f: None)

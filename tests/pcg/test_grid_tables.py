@@ -144,6 +144,45 @@ def test_enumerated_boxes_equal_the_per_box_formulas(name):
     assert checked > 100_000
 
 
+@pytest.mark.parametrize("name", ["paper", "random1"])
+def test_pair_tables_computed_by_themselves_give_the_per_box_boxes(monkeypatch, name):
+    """Every pair table by _broadcast_table (rows' terms against columns'), in blocks of a
+    few rows: the per-box formulas' boxes, bit for bit, as the entries computed one by one."""
+    monkeypatch.setattr(grid, "BROADCAST_MIN_ENTRIES", 0)
+    monkeypatch.setattr(grid, "CHUNK", 997)  # several blocks of rows per table
+    checked = 0
+    for (tunnel, sets, grids, radius, max_boxes), _ in levels(name):
+        boxes = grid.enumerate_boxes(tunnel, sets, grids, radius, max_boxes)
+        if boxes is None:
+            continue
+        assert_same_boxes(boxes, direct_boxes(tunnel, sets, grids, radius))
+        checked += boxes.index.shape[0]
+    assert checked > 50_000
+
+
+def test_pair_tables_computed_by_themselves_are_the_entries_computed_one_by_one(monkeypatch):
+    """The codes themselves, table by table, bit for bit (reach bounds included, which the
+    boxes above only show where they change the outcome)."""
+    (tunnel, sets, grids, radius, max_boxes), _ = levels("random1")[0]
+    built = []
+    real = grid._PairCodes.build
+
+    def keep(codes, check=grid._no_check):
+        real(codes, check)
+        built.append(codes.tables)
+
+    monkeypatch.setattr(grid._PairCodes, "build", keep)
+    for threshold in (10**12, 0):
+        monkeypatch.setattr(grid, "BROADCAST_MIN_ENTRIES", threshold)
+        grid.enumerate_boxes(tunnel, sets, grids, radius, max_boxes)
+    one_by_one, by_themselves = built
+    assert one_by_one.keys() == by_themselves.keys() and len(one_by_one) > 10
+    for key, (table, r0, c0) in one_by_one.items():
+        other, r1, c1 = by_themselves[key]
+        assert (r0, c0) == (r1, c1) and other.dtype == table.dtype == np.uint8
+        np.testing.assert_array_equal(other, table)
+
+
 def split_sets(sets):
     """Each set as two overlapping halves (along its unliftable limb): wall triples of several
     sets whose boxes overlap, which the grid must merge."""

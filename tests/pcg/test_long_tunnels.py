@@ -4,21 +4,14 @@ same as if it had been kept); the search and output arrays use small integer dty
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from plan_checker import assert_valid_plan
-from support import output_to_result, request_to_input
+from support import output_to_result, planning_before_auto, request_to_input
 from tunnels import STRAIGHT
 
 from pcg import auto
-from pcg.cells import candidate_triples
-from pcg.fanout import expand, solve_triples
-from pcg.model import PlanInput, Stats
 from pcg.pipeline import plan
-from pcg.planning import Planning
-from pcg.validate import planning_radius, validate
 
 # The straight tunnel with footpad tolerances of R/2: phase A (floor R/20) finds a gait whose
 # widened segments fall short of R/2, phase B (cells of R/2) finds none, so phase A's level is
@@ -30,29 +23,15 @@ def _request(certify: str = "off") -> dict:
     return {**STRAIGHT, "min_segment_fraction": HALF_R, "certify": certify}
 
 
-def _planning(problem: PlanInput) -> tuple[PlanInput, Planning]:
-    """The planner's state before the automatic mode runs, as pcg.pipeline.plan builds it."""
-    tunnel, ends = validate(problem)
-    radius = planning_radius(tunnel, float(problem.robot_radius))
-    problem = dataclasses.replace(problem, robot_radius=radius)
-    walls = np.asarray(problem.walls, float)
-    triples = candidate_triples(tunnel, radius)
-    result = solve_triples(walls, float(problem.friction), radius, triples, 1, None)
-    solutions = sorted(result.solutions, key=lambda s: (s.triple, s.orientation))
-    sets, set_cubes = expand(tunnel, float(problem.friction), solutions)
-    stats = Stats(mode="auto", seconds={"cubes": 0.0})
-    return problem, Planning(tunnel, sets, set_cubes, ends, stats, lambda stage, f: None)
-
-
 @pytest.fixture(scope="module")
 def rebuilt_and_kept():
     """plan_auto's output when phase B failed and phase A's level was built again, and phase
     A's output kept in memory all along (a persisting run has phase A alone)."""
-    problem, planning = _planning(request_to_input(_request()))
+    problem, planning = planning_before_auto(request_to_input(_request()))
     rebuilt = auto.plan_auto(planning, problem)
     levels = planning.stats.detail["grid_levels"]
     rebuilt_flag = planning.stats.detail.get("grid_level_rebuilt")
-    problem, planning = _planning(request_to_input(_request()))
+    problem, planning = planning_before_auto(request_to_input(_request()))
     kept = auto.plan_auto(planning, problem, persist=True)
     return rebuilt, kept, levels, rebuilt_flag, planning.stats.detail["grid_levels"]
 

@@ -10,12 +10,15 @@ level alone takes a few hundredths of a second.
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 
 import pytest
-from support import assert_checked, run
+from support import assert_checked, planning_before_auto, request_to_input, run
 from tunnels import GAP, example
 
+from pcg import auto
+from pcg.gridclock import GridClock
 from service.cli import main
 
 # A level checks the budget as it goes (and is abandoned past it); what may run past it is a
@@ -77,13 +80,15 @@ def test_pcg_plan_takes_a_time_budget(tmp_path: Path, capsys: pytest.CaptureFixt
 
 
 def test_a_level_running_when_the_time_runs_out_is_abandoned() -> None:
-    """The cone at friction 0.185: its first grid level alone takes about 3 s (thin sets get
-    very fine cells), with nothing to estimate it by. With a budget of 1 s the level is
-    abandoned when the time runs out, not finished."""
-    budget = 1.0
-    request = {**example("cone"), "friction": 0.185, "cubes_per_cell": "auto"}
-    output, result = run(request, time_budget=budget)
-    assert output.stats.seconds["total"] <= budget + SLACK_SECONDS
-    assert output.stats.detail["grid_stopped"] == "time_budget"
-    assert output.stats.detail["grid_levels"][-1]["stopped"] == "time_budget"
-    assert result["status"] == "undecided" and result["undecided"]["reason"] == "time_budget"
+    """The automatic mode on winding60 (its first grid level takes about half a second) with a
+    deadline 0.1 s after it starts: the level checks the clock as it goes and is abandoned,
+    listed as such, instead of being finished."""
+    problem, planning = planning_before_auto(
+        request_to_input({**example("winding60"), "cubes_per_cell": "auto"})
+    )
+    started = time.perf_counter()
+    clock = GridClock(started + 0.1)
+    found = auto.plan_auto(planning, problem, clock=clock)
+    assert time.perf_counter() - started <= 0.1 + SLACK_SECONDS / 2
+    assert found.path is None and clock.stopped
+    assert planning.stats.detail["grid_levels"][-1]["stopped"] == "time_budget"
