@@ -303,28 +303,17 @@ class _PairCodes:
         rows_m = per_table["rows_m"][:, j, None, None]
         const = per_table["const"][:, j, None, None]
         ends_m = (self.lower[cm][None], self.upper[cm][None])
-        x_m = [x[cm][None] for x in self.x]
-        y_m = [y[cm][None] for y in self.y]
+        points_m = self._end_points(cm[None])
         bit = np.uint8(3 - per_table["l_axis"][j] - per_table["m_axis"][j])
         out = np.empty(shape, np.uint8)
         step = max(1, CHUNK // n_cols)
         for r0 in range(0, n_rows, step):
             check()
-            rows = cl[r0 : r0 + step]
-            ends_l = (self.lower[rows][:, None], self.upper[rows][:, None])
-            braced = pair_margin_values(rows_l, rows_m, const, *ends_l, *ends_m) < -self.margin
-            member = _member_values(rows_l, rows_m, const, ends_l, ends_m, self.margin)
-            longest = np.zeros((rows.size, n_cols))
-            for end_l in (0, 1):
-                x_l, y_l = self.x[end_l][rows][:, None], self.y[end_l][rows][:, None]
-                for end_m in (0, 1):
-                    dx = x_l - x_m[end_m]
-                    dy = y_l - y_m[end_m]
-                    np.maximum(longest, dx * dx + dy * dy, out=longest)
-            code = braced.astype(np.uint8) << bit
-            code |= REACH_BITS[reach_bound(longest, self.limit)]
-            code |= member.astype(np.uint8) << (bit + 5)  # MEMBER_BIT << p
-            out[r0 : r0 + step] = code
+            rows = cl[r0 : r0 + step, None]
+            ends_l = (self.lower[rows], self.upper[rows])
+            out[r0 : r0 + step] = self._pair_codes(
+                rows_l, rows_m, const, ends_l, ends_m, self._end_points(rows), points_m, bit
+            )
         return out
 
     def _codes(
@@ -344,17 +333,38 @@ class _PairCodes:
         const = per_table["const"][:, table]
         ends_l = (self.lower[cl], self.upper[cl])
         ends_m = (self.lower[cm], self.upper[cm])
-        braced = pair_margin_values(rows_l, rows_m, const, *ends_l, *ends_m) < -self.margin
-        member = _member_values(rows_l, rows_m, const, ends_l, ends_m, self.margin)
-        del rows_l, rows_m, const, ends_l, ends_m
-        longest = np.zeros(cl.size)
-        for end_l in (0, 1):
-            for end_m in (0, 1):
-                dx = self.x[end_l][cl] - self.x[end_m][cm]
-                dy = self.y[end_l][cl] - self.y[end_m][cm]
-                np.maximum(longest, dx * dx + dy * dy, out=longest)
         # Pair p excludes limb 3 - l - m.
         bit = (3 - per_table["l_axis"] - per_table["m_axis"])[table].astype(np.uint8)
+        return self._pair_codes(
+            rows_l, rows_m, const, ends_l, ends_m, self._end_points(cl), self._end_points(cm), bit
+        )
+
+    def _end_points(self, cells: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(x, y) of the cells' lower and upper end points."""
+        return [(self.x[end][cells], self.y[end][cells]) for end in (0, 1)]
+
+    def _pair_codes(
+        self,
+        rows_l: np.ndarray,
+        rows_m: np.ndarray,
+        const: np.ndarray,
+        ends_l: tuple[np.ndarray, np.ndarray],
+        ends_m: tuple[np.ndarray, np.ndarray],
+        points_l: list[tuple[np.ndarray, np.ndarray]],
+        points_m: list[tuple[np.ndarray, np.ndarray]],
+        bit: np.ndarray | np.uint8,
+    ) -> np.ndarray:
+        """Codes from the entries' operands, elementwise: one per entry (1-D), or broadcast
+        (a table's rows down, its columns across). The operations are those of
+        pair_margin_values, _member_values and corner_distances_of_points."""
+        braced = pair_margin_values(rows_l, rows_m, const, *ends_l, *ends_m) < -self.margin
+        member = _member_values(rows_l, rows_m, const, ends_l, ends_m, self.margin)
+        longest = np.zeros(np.broadcast_shapes(ends_l[0].shape, ends_m[0].shape))
+        for x_l, y_l in points_l:
+            for x_m, y_m in points_m:
+                dx = x_l - x_m
+                dy = y_l - y_m
+                np.maximum(longest, dx * dx + dy * dy, out=longest)
         code = braced.astype(np.uint8) << bit
         code |= REACH_BITS[reach_bound(longest, self.limit)]
         code |= member.astype(np.uint8) << (bit + 5)  # MEMBER_BIT << p
