@@ -7,8 +7,10 @@ the same status and headers (``Content-Length`` included) but without the body (
 A file response (the archive, plans, the docs' assets) is not read for a ``HEAD``: the request
 is offered the ASGI ``http.response.pathsend`` extension, so Starlette's ``FileResponse`` sends
 its headers (from ``os.stat``) and then the file's path instead of its content, and that path
-message goes out as an empty body. (A ``HEAD`` with a ``Range`` header still reads its range:
-Starlette sends ranges as bodies.)
+message goes out as an empty body. A ``HEAD``'s ``Range`` header is dropped: range handling
+is defined for GET only, and a server must ignore it for other methods (RFC 9110 14.2), so the
+answer is the whole representation's headers (200, its full ``Content-Length``) and no range
+of the file is read.
 """
 
 from __future__ import annotations
@@ -35,7 +37,10 @@ class HeadAsGet:
             await send(message)
 
         extensions = {**(scope.get("extensions") or {}), PATHSEND: {}}
+        headers = [(name, value) for name, value in scope["headers"] if name.lower() != b"range"]
         # A copy: the server keeps its own scope, still HEAD, and sends no body either.
         await self.app(
-            {**scope, "method": "GET", "extensions": extensions}, receive, send_without_body
+            {**scope, "method": "GET", "extensions": extensions, "headers": headers},
+            receive,
+            send_without_body,
         )

@@ -177,6 +177,16 @@ def test_head_of_the_archive_sends_gets_headers_without_opening_the_file(
         k: v for k, v in get.headers.items() if k != "date"
     }
     assert head.headers["content-length"] == str(archive.stat().st_size)
+    # A Range is ignored on HEAD (RFC 9110 14.2: defined for GET only): the same whole-file
+    # headers, and the file still not read; GET answers the range.
+    before = _atime_before_mtime(archive)
+    ranged = server.client.head(url, headers={"Range": "bytes=0-99"})
+    assert ranged.status_code == 200 and ranged.content == b""
+    assert ranged.headers["content-length"] == str(archive.stat().st_size)
+    assert server.client.get("/healthz").status_code == 200
+    assert archive.stat().st_atime == before, "HEAD with a Range read the archive"
+    part = server.client.get(url, headers={"Range": "bytes=0-99"})
+    assert part.status_code == 206 and len(part.content) == 100
 
 
 def test_allow_lists_exactly_the_methods_that_work(server: Server, job_id: str) -> None:
