@@ -6,7 +6,8 @@ from __future__ import annotations
 
 import base64
 import binascii
-from typing import Annotated
+from collections.abc import Callable
+from typing import Annotated, Protocol, TypeVar
 
 from fastapi import Header, HTTPException, Query
 from fastapi.exceptions import RequestValidationError
@@ -54,6 +55,26 @@ def decode_cursor(cursor: str, kind: str = JOBS_CURSOR) -> int:
         raise RequestValidationError(
             [field_error(("query", "cursor"), "not a cursor returned by this service")]
         ) from None
+
+
+class _Paged(Protocol):
+    @property
+    def seq(self) -> int: ...
+
+
+Record = TypeVar("Record", bound=_Paged)
+
+
+def list_page(
+    fetch: Callable[[int, int | None], list[Record]], size: int, cursor: str | None, kind: str
+) -> tuple[list[Record], str | None]:
+    """One page of a list newest first: ``fetch(limit, before_seq)`` asked for one record more
+    than ``size`` (whether there is a next page), and that page's ``next_cursor`` of ``kind``."""
+    before = decode_cursor(cursor, kind) if cursor is not None else None
+    records = fetch(size + 1, before)
+    more = len(records) > size
+    records = records[:size]
+    return records, encode_cursor(records[-1].seq, kind) if more and records else None
 
 
 def field_error(loc: tuple[str, ...], msg: str) -> dict[str, object]:

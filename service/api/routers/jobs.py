@@ -25,12 +25,12 @@ from schemas.result import PlanResult
 from service.api import disk_full
 from service.api.deps import SchedulerDep, SettingsDep, StoreDep, require_json_body
 from service.api.params import (
+    JOBS_CURSOR,
     IdempotencyKey,
     PageCursor,
     PageLimit,
-    decode_cursor,
-    encode_cursor,
     key_reused,
+    list_page,
     queue_full,
 )
 from service.executors.worker import ARCHIVE_FILE, PLAN_FILE
@@ -108,16 +108,14 @@ def list_jobs(
     cursor: PageCursor = None,
     status: Annotated[JobStatus | None, Query(description="Only jobs in this state.")] = None,
 ) -> JobList:
-    size = limit or settings.page_size
-    before = decode_cursor(cursor) if cursor is not None else None
-    records = store.page(size + 1, before, status)
-    more = len(records) > size
-    records = records[:size]
-    attempts = store.attempts([r.id for r in records])
-    return JobList(
-        jobs=[job_view(r, attempts[r.id]) for r in records],
-        next_cursor=encode_cursor(records[-1].seq) if more and records else None,
+    records, next_cursor = list_page(
+        lambda n, before: store.page(n, before, status),
+        limit or settings.page_size,
+        cursor,
+        JOBS_CURSOR,
     )
+    attempts = store.attempts([r.id for r in records])
+    return JobList(jobs=[job_view(r, attempts[r.id]) for r in records], next_cursor=next_cursor)
 
 
 @router.get("/{job_id}", summary="A job's state and progress", responses=_NOT_FOUND)

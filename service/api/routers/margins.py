@@ -40,9 +40,8 @@ from service.api.params import (
     IdempotencyKey,
     PageCursor,
     PageLimit,
-    decode_cursor,
-    encode_cursor,
     key_reused,
+    list_page,
     queue_full,
 )
 from service.jobs.margins import MarginCoordinator, ProbeAnswer, probe_answer
@@ -166,15 +165,13 @@ def list_margins(
     cursor: PageCursor = None,
     status: Annotated[JobStatus | None, Query(description="Only margins in this state.")] = None,
 ) -> MarginList:
-    size = limit or settings.page_size
-    before = decode_cursor(cursor, MARGINS_CURSOR) if cursor is not None else None
-    records = store.margin_page(size + 1, before, status)
-    more = len(records) > size
-    records = records[:size]
-    return MarginList(
-        margins=[margin_view(store, r) for r in records],
-        next_cursor=encode_cursor(records[-1].seq, MARGINS_CURSOR) if more and records else None,
+    records, next_cursor = list_page(
+        lambda n, before: store.margin_page(n, before, status),
+        limit or settings.page_size,
+        cursor,
+        MARGINS_CURSOR,
     )
+    return MarginList(margins=[margin_view(store, r) for r in records], next_cursor=next_cursor)
 
 
 @router.get("/{margin_id}", summary="A margin's state, probes and report", responses=_NOT_FOUND)
