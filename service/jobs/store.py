@@ -21,10 +21,11 @@ import sqlite3
 import threading
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol, TypeVar
 
 from schemas.jobs import AttemptOutcome, JobStatus
 
@@ -294,18 +295,12 @@ class JobStore:
         ``max_queue`` jobs are already queued.
         """
         with self._tx(durable=True) as db:
-            if idempotency_key is not None:
-                row = db.execute(
-                    f"SELECT {_COLUMNS} FROM jobs WHERE idempotency_key = ?", (idempotency_key,)
-                ).fetchone()
-                if row:
-                    job = _record(row)
-                    if job.request_hash != request_hash:
-                        raise IdempotencyConflict(idempotency_key)
-                    return job, False
-            (queued,) = db.execute("SELECT COUNT(*) FROM jobs WHERE status = 'queued'").fetchone()
-            if queued >= max_queue:
-                raise QueueFull(queued)
+            first = _replayed(
+                db, f"SELECT {_COLUMNS} FROM jobs", _record, idempotency_key, request_hash
+            )
+            if first is not None:
+                return first, False
+            _check_queue(db, max_queue)
             job_id = str(uuid.uuid4())
             db.execute(
                 "INSERT INTO jobs (id, status, request, request_hash, idempotency_key, created_at)"
@@ -600,22 +595,17 @@ class JobStore:
         the key, so a replay is answered even then)."""
         margin_id = str(uuid.uuid4())
         with self._tx(durable=True) as db:
-            if idempotency_key is not None:
-                row = db.execute(
-                    f"SELECT {_MARGIN_COLUMNS} FROM margins WHERE idempotency_key = ?",
-                    (idempotency_key,),
-                ).fetchone()
-                if row:
-                    margin = _margin_record(row)
-                    if margin.request_hash != request_hash:
-                        raise IdempotencyConflict(idempotency_key)
-                    return margin, False
+            first = _replayed(
+                db,
+                f"SELECT {_MARGIN_COLUMNS} FROM margins",
+                _margin_record,
+                idempotency_key,
+                request_hash,
+            )
+            if first is not None:
+                return first, False
             if max_queue is not None:
-                (queued,) = db.execute(
-                    "SELECT COUNT(*) FROM jobs WHERE status = 'queued'"
-                ).fetchone()
-                if queued >= max_queue:
-                    raise QueueFull(queued)
+                _check_queue(db, max_queue)
             row = db.execute(
                 "INSERT INTO margins (id, status, request, low, high, precision, levels, parallel,"
                 " created_at, request_hash, idempotency_key)"
@@ -830,6 +820,42 @@ def _end_attempt(
 
 def _connect(path: Path) -> sqlite3.Connection:
     return sqlite3.connect(path, timeout=30.0, isolation_level=None, check_same_thread=False)
+
+
+class _Keyed(Protocol):
+    @property
+    def request_hash(self) -> str | None: ...
+
+
+Keyed = TypeVar("Keyed", bound=_Keyed)
+
+
+def _replayed(
+    db: sqlite3.Connection,
+    select: str,
+    record_of: Callable[[tuple[object, ...]], Keyed],
+    idempotency_key: str | None,
+    request_hash: str | None,
+) -> Keyed | None:
+    """The job or margin an Idempotency-Key was first used for (``select``: its table's
+    SELECT ... FROM), None for no key or a new one; IdempotencyConflict when the key was used
+    for another request."""
+    if idempotency_key is None:
+        return None
+    row = db.execute(f"{select} WHERE idempotency_key = ?", (idempotency_key,)).fetchone()
+    if row is None:
+        return None
+    first = record_of(row)
+    if first.request_hash != request_hash:
+        raise IdempotencyConflict(idempotency_key)
+    return first
+
+
+def _check_queue(db: sqlite3.Connection, max_queue: int) -> None:
+    """QueueFull when ``max_queue`` jobs are already queued."""
+    (queued,) = db.execute("SELECT COUNT(*) FROM jobs WHERE status = 'queued'").fetchone()
+    if queued >= max_queue:
+        raise QueueFull(queued)
 
 
 def _record(row: tuple[object, ...]) -> JobRecord:
