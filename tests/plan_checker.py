@@ -1,9 +1,10 @@
 """Independent oracle for plan results: recomputes every contract property from the request JSON.
 
 Nothing here imports the planner (``pcg``, ``schemas``, ``service``). Geometry follows
-``design/pcg-notes.md``: wall i covers s in [l_i, l_i + len_i], x(s) = start_i + (s - l_i) t_i,
-n_i = t_i rotated +90 degrees (inward). Limbs and walls are 1-based in every public function and
-in the JSON; 0-based indices appear only in private helpers (suffix ``0``).
+``docs/algorithm.md`` ("Conventions"): wall i covers s in [l_i, l_i + len_i],
+x(s) = start_i + (s - l_i) t_i, n_i = t_i rotated +90 degrees (inward). Limbs and walls are
+1-based in every public function and in the JSON; 0-based indices appear only in private
+helpers (suffix ``0``).
 
 Tolerances, all relative to the length scale h = min(R, D), the robot radius R capped at the
 diagonal D of the walls' bounding box (a robot larger than the tunnel does not make the tunnel's

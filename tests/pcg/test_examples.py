@@ -2,7 +2,7 @@
 
 The automatic mode must find a gait within 1.5 times the reference's exchanges, with every
 footpad in flight given a segment at least 1% of R wide; the literal modes (p = 5, 10) may lose
-the gait (pcg-notes.md) but whatever they find must pass the checker. The reference is too slow
+the gait (docs/algorithm.md) but whatever they find must pass the checker. The reference is too slow
 on the long examples (30 and 60 walls) and the cone, so those are held to the exchanges the
 automatic mode found when they were shipped (issue 13: speed work must not worsen a plan) and to
 their certificates' bounds.

@@ -13,7 +13,7 @@ from tunnels import GAP, STRAIGHT, STRAIGHT_WALLS, R, request, with_mode
 from pcg.errors import Cancelled
 from pcg.pipeline import plan
 
-MODES = ["auto", 10]  # p = 5 loses the straight example's gait (pcg-notes.md)
+MODES = ["auto", 10]  # p = 5 loses the straight example's gait (docs/algorithm.md)
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -123,7 +123,7 @@ def test_no_path_in_auto_mode_is_final():
 
 
 def test_literal_without_a_gait_is_undecided_and_suggests_the_automatic_mode():
-    # p = 5 loses connectivity on the straight example although a gait exists (pcg-notes.md):
+    # p = 5 loses connectivity on the straight example although a gait exists (docs/algorithm.md):
     # the outer cover connects start and target, so this is no proof of "no path".
     out, _ = plan_checked(with_mode(STRAIGHT, 5))
     assert out.status == "undecided" and out.proof is None
