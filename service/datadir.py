@@ -1,4 +1,4 @@
-"""The data directory on disk: free space, full disks, opening it, and no half-written files.
+"""The data directory on disk: its layout, free space, full disks, and no half-written files.
 
 A full disk must never turn into a 500 or a job that claims success: the service refuses new
 jobs below ``min_free_bytes`` (507), recognises ENOSPC and SQLite's "database or disk is full"
@@ -17,17 +17,11 @@ import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
 
-from service.jobs.store import DataDirInUse, JobStore
-
 DB_FILE = "jobs.sqlite3"
 JOBS_DIR = "jobs"
 PARTIAL_SUFFIX = ".tmp"
 _FULL_ERRNOS = {errno.ENOSPC, errno.EDQUOT}
 _SQLITE_FULL = "database or disk is full"
-
-
-class DataDirUnusable(Exception):
-    """The data directory cannot be opened: read-only, not a directory, or in use."""
 
 
 @dataclass(frozen=True)
@@ -67,30 +61,6 @@ def is_disk_full(exc: BaseException) -> bool:
         code = getattr(exc, "sqlite_errorcode", None)
         return code == sqlite3.SQLITE_FULL or _SQLITE_FULL in str(exc)
     return False
-
-
-def open_data_dir(data_dir: Path) -> JobStore:
-    """Create the data directory's layout and open (and lock) its job store.
-
-    Raises :class:`DataDirUnusable` with a one-line reason instead of the OS's or SQLite's
-    traceback: a read-only directory, a file in its place, or another server using it.
-    """
-    try:
-        (data_dir / JOBS_DIR).mkdir(parents=True, exist_ok=True)
-        store = JobStore(data_dir / DB_FILE)
-    except DataDirInUse:
-        raise DataDirUnusable(
-            f"data dir {data_dir}: another pcg server is using it (its lock file "
-            f"{DB_FILE}.lock is held)"
-        ) from None
-    except (FileExistsError, NotADirectoryError):
-        raise DataDirUnusable(f"data dir {data_dir}: not a directory") from None
-    except OSError as exc:
-        reason = exc.strerror or str(exc)
-        raise DataDirUnusable(f"data dir {data_dir}: {reason.lower()}") from None
-    except sqlite3.Error as exc:
-        raise DataDirUnusable(f"data dir {data_dir}: cannot open {DB_FILE}: {exc}") from None
-    return store
 
 
 def remove_partial_files(directory: Path) -> list[Path]:

@@ -23,9 +23,9 @@ from service.api.errors import install_error_handlers
 from service.api.head import HeadAsGet
 from service.api.limits import BodySizeLimit
 from service.api.routers import health, jobs, margins, metrics, views, workers
-from service.datadir import open_data_dir
 from service.executors.local import Executor, SpawnPool
 from service.executors.worker import WorkerConfig
+from service.jobs.opening import open_data_dir
 from service.jobs.retention import Policy, Sweeper, tidy_at_startup
 from service.jobs.scheduler import Scheduler
 from service.jobs.store import JobStore

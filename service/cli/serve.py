@@ -32,7 +32,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from uvicorn.config import LOGGING_CONFIG
 
     from service.api.app import create_app
-    from service.datadir import DataDirUnusable, open_data_dir
+    from service.jobs.opening import DataDirUnusable, open_data_dir
     from service.logs import configure_logging
     from service.settings import Settings
 

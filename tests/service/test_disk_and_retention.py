@@ -23,7 +23,7 @@ import pytest
 from conftest import FINISHED, ROOT, Server, quick_request, slow_request, wait_until
 from test_margins_api import MARGIN
 
-from service.datadir import DataDirUnusable, open_data_dir
+from service.jobs.opening import DataDirUnusable, open_data_dir
 
 pytestmark = pytest.mark.timeout(300)
 
