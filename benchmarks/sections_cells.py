@@ -96,7 +96,8 @@ def work_emptiness(spec: dict) -> dict:
     naive_s, naive = timed(exact_all)
     project_s, project_runs = median_seconds(project_path, spec["repeats"])
     triples, canonical = project_runs[-1]
-    # The ordered cells' sets the canonical ones stand for (as pcg.fanout.expand permutes them).
+    # The ordered cells' sets the canonical ones stand for (as pcg.fanout.permuted_sets
+    # permutes them).
     project = set()
     for triple, o in canonical:
         for perm in itertools.permutations(range(3)):
@@ -124,7 +125,7 @@ def work_symmetry(spec: dict) -> dict:
     """4c: cube programs for every permuted set vs only the sorted triples' sets."""
     import numpy as np
 
-    from pcg.fanout import SetSolution, expand
+    from pcg.fanout import SetSolution, permuted_sets
 
     p, repeats = spec["p"], spec["repeats"]
     inp, tunnel, sets = cases.canonical_sets(spec["example"])
@@ -135,7 +136,7 @@ def work_symmetry(spec: dict) -> dict:
         )
         for f in sets
     ]
-    all_sets, _ = expand(tunnel, inp.friction, sols)
+    all_sets, _ = permuted_sets(tunnel, inp.friction, sols)
     solve_sets(tunnel, sets[:1], radius, p)  # compile once, untimed
 
     sorted_s, sorted_runs = median_seconds(lambda: solve_sets(tunnel, sets, radius, p), repeats)

@@ -65,7 +65,9 @@ def candidate_triples(tunnel: Tunnel, radius: float) -> list[tuple[int, int, int
     return triples
 
 
-def _set_lp(tunnel: Tunnel, cell: CellConstraints, orientation: int, radius: float):
+def _set_lp(
+    tunnel: Tunnel, cell: CellConstraints, orientation: int, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Constraint matrices of the LP outer approximation of one set, variables (s0, s1, s2, z)."""
     rows = cell.set_rows(orientation)
     a_ub = [np.concatenate([rows[:, :3], np.zeros((len(rows), 2))], axis=1)]

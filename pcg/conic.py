@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import SolverFailure
 
@@ -34,7 +35,9 @@ class SparseRows:
     col: np.ndarray
 
     @classmethod
-    def of(cls, shape: tuple[int, int], data, row, col) -> SparseRows:
+    def of(
+        cls, shape: tuple[int, int], data: ArrayLike, row: ArrayLike, col: ArrayLike
+    ) -> SparseRows:
         return cls(
             shape,
             np.asarray(data, float).reshape(-1),

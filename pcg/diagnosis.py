@@ -4,12 +4,25 @@ from __future__ import annotations
 
 import numpy as np
 
+from .model import Boxes, Diagnosis, PlanInput, Proof, Stats, Undecided
+from .tunnel import Tunnel
+
 
 def diagnose(
-    tunnel, boxes, box_walls, reached, start, target, problem, stats, proof=None, undecided=None
-) -> dict:
-    """The no-gait diagnosis; with a ``proof`` (pcg.model.Proof) it reports the proof's
-    reachable region, with ``undecided`` (pcg.model.Undecided) its reason."""
+    tunnel: Tunnel,
+    boxes: Boxes,
+    box_walls: np.ndarray,
+    reached: np.ndarray | list[int],
+    start: np.ndarray,
+    target: np.ndarray,
+    problem: PlanInput,
+    stats: Stats,
+    proof: Proof | None = None,
+    undecided: Undecided | None = None,
+) -> Diagnosis:
+    """The no-gait diagnosis from the searched ``boxes`` (their 0-based walls ``box_walls``
+    (M, 3)) and the indices of those ``reached``; with a ``proof`` it reports the proof's
+    reachable region, with ``undecided`` its reason."""
     reached = np.asarray(reached, dtype=int)
     if proof is not None:  # the proof's region is what a gait could reach at all
         touched = {w - 1 for w in proof.reached_walls}
@@ -45,21 +58,13 @@ def diagnose(
             'the paper\'s cubes may have lost connectivity; try cubes_per_cell "auto" or a larger p'
         )
     else:
-        hint = stats.detail.get(
-            "finer_hint", "no gait at the finest grid allowed by the minimum footpad tolerance"
-        )
+        hint = "no gait at the finest grid allowed by the minimum footpad tolerance"
     blocked = [w + 1 for w in target_walls if w not in touched]
     message = (
         f"reachable postures touch walls {sorted(w + 1 for w in touched)} and never walls "
         f"{never}; the closest reachable posture is {closest:.1f} from the target in "
         f"contact c-space; {hint}"
     )
-    return {
-        "reached_walls": sorted(w + 1 for w in touched),
-        "never_reached_walls": never,
-        "target_walls_not_reached": blocked,
-        "closest_distance": closest,
-        "closest_posture": closest_posture,
-        "finer_may_help": finer,
-        "message": message,
-    }
+    return Diagnosis(
+        sorted(w + 1 for w in touched), never, blocked, closest, closest_posture, finer, message
+    )

@@ -57,7 +57,7 @@ def solve_triples(
     tunnel = build_tunnel(walls)
     solutions = []
     t_cells = t_cubes = 0.0
-    memo: dict = {}
+    memo: dict[tuple[int, int, bool], tuple[np.ndarray, np.ndarray] | None] = {}
     polygons: dict = {}
     failures = 0
     for triple in triples:
@@ -84,13 +84,15 @@ def chunked(items: list, chunks: int) -> list[list]:
     return [items[i::chunks] for i in range(chunks)]
 
 
-def expand(tunnel: Tunnel, mu: float, solutions: list[SetSolution]):
+def permuted_sets(
+    tunnel: Tunnel, mu: float, solutions: list[SetSolution]
+) -> tuple[list[FeasibleSet], list[tuple[np.ndarray, np.ndarray]]]:
     """All sets (the six limb permutations of each solved triple, distinct cells only) and the
     cubes of each, as (lower, upper) with the axes permuted."""
     sets: list[FeasibleSet] = []
     cubes: list[tuple[np.ndarray, np.ndarray]] = []
     cells: dict[WallTriple, CellConstraints] = {}
-    memo: dict = {}
+    memo: dict[tuple[int, int, bool], tuple[np.ndarray, np.ndarray] | None] = {}
     for index, sol in enumerate(solutions):
         seen = set()
         for perm in _PERMUTATIONS:

@@ -294,6 +294,36 @@ class Undecided:
 Status = Literal["found", "no_path", "undecided"]
 
 
+@dataclass(frozen=True)
+class Diagnosis:
+    """Why a plan has no gait, and how far it got (walls are 1-based).
+
+    Attributes
+    ----------
+    reached_walls, never_reached_walls : list of int
+        The walls the reachable postures touch, and the others.
+    target_walls_not_reached : list of int
+        The target's walls among those never reached.
+    closest_distance : float
+        The largest coordinate gap (in s) between the target and the reachable posture
+        closest to it in contact c-space.
+    closest_posture : list of float
+        That posture (s1, s2, s3).
+    finer_may_help : bool
+        Whether a finer approximation (or a larger budget) could still find a gait.
+    message : str
+        All of that in a sentence, with the advice.
+    """
+
+    reached_walls: list[int]
+    never_reached_walls: list[int]
+    target_walls_not_reached: list[int]
+    closest_distance: float
+    closest_posture: list[float]
+    finer_may_help: bool
+    message: str
+
+
 @dataclass
 class PlanOutput:
     """The plan and every artefact of the run.
@@ -307,7 +337,7 @@ class PlanOutput:
         The gait's postures from start to target (empty without a gait).
     stats : Stats
         Counts and timings.
-    diagnosis : dict or None
+    diagnosis : Diagnosis or None
         Without a gait: walls reached and never reached, the closest posture reached, whether
         a finer approximation may help, and a message.
     sets : list of ConvexSetRecord
@@ -327,7 +357,7 @@ class PlanOutput:
     status: Status
     steps: list[Step]
     stats: Stats
-    diagnosis: dict[str, object] | None = None
+    diagnosis: Diagnosis | None = None
     sets: list[ConvexSetRecord] = field(default_factory=list)
     cubes: Boxes | None = None
     graph: GraphRecord | None = None

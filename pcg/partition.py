@@ -195,7 +195,13 @@ def search_graph(
     return None
 
 
-def _graph_path(parent, last, final_limb, nodes: Boxes, start: np.ndarray) -> BoxPath:
+def _graph_path(
+    parent: dict[tuple[int, int], tuple[tuple[int, int], int]],
+    last: tuple[int, int],
+    final_limb: int,
+    nodes: Boxes,
+    start: np.ndarray,
+) -> BoxPath:
     chain, limbs = [], [final_limb]
     state = last
     while state[0] != S_NODE:

@@ -17,7 +17,7 @@ from .cells import FeasibleSet, candidate_triples
 from .certify import CoverOutcome, CoverProblem, cover_box_budget, refine_cover
 from .cubes import cubes_as_boxes
 from .diagnosis import diagnose
-from .fanout import ChunkResult, chunked, expand, solve_triples
+from .fanout import ChunkResult, chunked, permuted_sets, solve_triples
 from .gait import make_step, realise
 from .gridclock import GridClock
 from .model import (
@@ -130,7 +130,7 @@ def plan(
     solutions = sorted(
         (sol for r in results for sol in r.solutions), key=lambda s: (s.triple, s.orientation)
     )
-    sets, set_cubes = expand(tunnel, mu, solutions)
+    sets, set_cubes = permuted_sets(tunnel, mu, solutions)
     elapsed = time.perf_counter() - t0
     # Split the wall-clock time by the share each stage had inside the work units.
     work_cells = sum(r.seconds_cells for r in results)

@@ -16,7 +16,11 @@ def expand(values: np.ndarray, lo: np.ndarray, counts: np.ndarray) -> np.ndarray
 
 
 def run_products(
-    ptr_a: np.ndarray, values_a: np.ndarray, ptr_b: np.ndarray, values_b: np.ndarray, rows
+    ptr_a: np.ndarray,
+    values_a: np.ndarray,
+    ptr_b: np.ndarray,
+    values_b: np.ndarray,
+    rows: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For each row r of ``rows`` in turn, every value of r's run in (ptr_a, values_a) with
     every value of its run in (ptr_b, values_b) (compressed rows: row r's run is

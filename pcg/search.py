@@ -20,6 +20,7 @@ integer ranks of the interval ends (every end is a face of some box or a start c
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +45,32 @@ class BoxPath:
     limb: np.ndarray
 
 
+@dataclass(frozen=True)
+class _Batch:
+    """The states of one search depth: their intervals (k, 3) as values (lo, hi) and as ranks
+    (rlo, rhi), which intervals are still start footholds (pt), the cube each lies in (box;
+    -1 for S), the global index of its parent state and the limb placed to enter it (k,)."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    rlo: np.ndarray
+    rhi: np.ndarray
+    pt: np.ndarray
+    box: np.ndarray
+    parent: np.ndarray
+    limb: np.ndarray
+
+    @classmethod
+    def joined(cls, batches: list[_Batch]) -> _Batch:
+        """Every state of ``batches``, in order."""
+        return cls(
+            *(
+                np.concatenate([getattr(b, f.name) for b in batches])
+                for f in dataclasses.fields(cls)
+            )
+        )
+
+
 @dataclass
 class SearchResult:
     """The path (None if T was not reached) and every state the search kept: its
@@ -64,7 +91,14 @@ class SearchResult:
         return int(self.box.shape[0])
 
 
-def _fits(s_lo, s_hi, s_pt, b_lo, b_hi, min_width):
+def _fits(
+    s_lo: np.ndarray | float,
+    s_hi: np.ndarray | float,
+    s_pt: np.ndarray | bool,
+    b_lo: np.ndarray,
+    b_hi: np.ndarray,
+    min_width: float,
+) -> np.ndarray:
     """Elementwise (broadcasting): state interval [s_lo, s_hi] compatible with box interval
     [b_lo, b_hi]: an overlap of at least ``min_width``, or the point s_lo inside when s_pt."""
     overlap = np.minimum(s_hi, b_hi) - np.maximum(s_lo, b_lo) >= min_width
@@ -166,11 +200,13 @@ class _IntervalIndex:
     key * size + hi rank; within sorted runs a running maximum of the latter answers the question
     by one binary search. Runs merge like a binary counter, so adding is O(log n) amortised."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.runs: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
 
     @staticmethod
-    def _sorted(q: np.ndarray, h: np.ndarray):
+    def _sorted(
+        q: np.ndarray, h: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         order = np.lexsort((-h, q))
         return order, q[order], h[order], np.maximum.accumulate(h[order])
 
@@ -226,17 +262,20 @@ def search_boxes(
     ranks = _Ranks(np.concatenate([blo.ravel(), bhi.ravel(), start]), tol)
     box_rlo, box_rhi = ranks.of(blo), ranks.of(bhi)
     visited = _IntervalIndex()
-    # State arrays, one batch per depth; the frontier's states are all in the last batch.
-    st = {
-        "lo": [start[None].copy()],
-        "hi": [start[None].copy()],
-        "rlo": [ranks.of(start)[None]],
-        "rhi": [ranks.of(start)[None]],
-        "pt": [np.ones((1, 3), bool)],
-        "box": [np.array([-1])],
-        "parent": [np.array([-1])],
-        "limb": [np.array([-1])],
-    }
+    # The states, one batch per depth; the frontier's states are all in the last batch.
+    start_rank = ranks.of(start)[None]
+    batches = [
+        _Batch(
+            start[None].copy(),
+            start[None].copy(),
+            start_rank,
+            start_rank.copy(),
+            np.ones((1, 3), bool),
+            np.array([-1]),
+            np.array([-1]),
+            np.array([-1]),
+        )
+    ]
     first = 0  # global index of the last batch's first state
     f_lift = np.flatnonzero(start_liftable)  # frontier half-states: (local state, limb to lift)
     f_state = np.zeros_like(f_lift)
@@ -250,27 +289,26 @@ def search_boxes(
         depth: int, last: int | None = None, final_limb: int = -1, truncated: bool = False
     ) -> SearchResult:
         """Every state kept, and the path ending with state ``last`` if T was reached."""
-        a = {k: np.concatenate(v) for k, v in st.items()}
+        a = _Batch.joined(batches)
         path = None
         if last is not None:
-            path = _backtrack(
-                a["lo"], a["hi"], a["pt"], a["box"], a["parent"], a["limb"], last, final_limb
-            )
+            path = _backtrack(a.lo, a.hi, a.pt, a.box, a.parent, a.limb, last, final_limb)
         return SearchResult(
             path,
             np.flatnonzero(reached),
             depth,
-            a["lo"],
-            a["hi"],
-            a["box"],
-            a["parent"],
-            a["limb"],
+            a.lo,
+            a.hi,
+            a.box,
+            a.parent,
+            a.limb,
             truncated,
         )
 
     while f_state.size and count < max_states:
-        flo, fhi, fpt, fbox = st["lo"][-1], st["hi"][-1], st["pt"][-1], st["box"][-1]
-        frlo, frhi = st["rlo"][-1], st["rhi"][-1]
+        frontier = batches[-1]
+        flo, fhi, fpt, fbox = frontier.lo, frontier.hi, frontier.pt, frontier.box
+        frlo, frhi = frontier.rlo, frontier.rhi
         # Can T be entered from a frontier half-state? (Not by "moving" a limb that still stands
         # on a start foothold equal to its target: that is no exchange at all.)
         ok = target_liftable[f_lift] & ~(fpt[f_state, f_lift] & same_foothold[f_lift])
@@ -286,8 +324,7 @@ def search_boxes(
         if fbox[0] < 0:  # S: nothing placed yet
             pairs = _expand_start(start, f_lift, cubes)
         else:
-            flimb = st["limb"][-1]
-            pairs = _expand_placed(flo, fhi, fpt, fbox, flimb, f_state, f_lift, cubes)
+            pairs = _expand_placed(flo, fhi, fpt, fbox, frontier.limb, f_state, f_lift, cubes)
         if pairs is None:
             break
         src, box, placed = pairs
@@ -313,53 +350,54 @@ def search_boxes(
         if not admitted.size:
             break
         kept, local = np.unique(pair[admitted], return_inverse=True)
-        child = _children(
-            flo,
-            fhi,
-            frlo,
-            frhi,
-            fpt,
-            src[kept],
-            box[kept],
-            placed[kept],
-            blo,
-            bhi,
-            box_rlo,
-            box_rhi,
+        batches.append(
+            _children(
+                frontier, src[kept], box[kept], placed[kept], first, blo, bhi, box_rlo, box_rhi
+            )
         )
         reached[box[kept]] = True
-        for name, value in child.items():
-            st[name].append(value)
-        st["box"].append(box[kept])
-        st["parent"].append(first + src[kept])
-        st["limb"].append(placed[kept])
         first = count
         count += kept.size
         f_state, f_lift = local, lifted[admitted]
     return result(depth, truncated=bool(f_state.size) and count >= max_states)
 
 
-def _children(flo, fhi, frlo, frhi, fpt, src, box, placed, blo, bhi, box_rlo, box_rhi) -> dict:
-    """The new states' intervals (values and ranks) and point flags: the placed limb gets the
-    cube's interval, the others are cut down to the cube's unless they are start footholds."""
+def _children(
+    frontier: _Batch,
+    src: np.ndarray,
+    box: np.ndarray,
+    placed: np.ndarray,
+    first: int,
+    blo: np.ndarray,
+    bhi: np.ndarray,
+    box_rlo: np.ndarray,
+    box_rhi: np.ndarray,
+) -> _Batch:
+    """The new states of placing limb ``placed[i]`` of frontier state ``src[i]`` (local index;
+    global ``first + src[i]``) into cube ``box[i]``: the placed limb gets the cube's interval
+    (values ``blo``/``bhi`` and ranks ``box_rlo``/``box_rhi``, (n_cubes, 3)), the others are
+    cut down to the cube's unless they are start footholds."""
     rows = np.arange(src.size)
-    pt = fpt[src]
-    out = {"pt": pt.copy()}
-    for name, state, cube, cut in (
-        ("lo", flo, blo, np.maximum),
-        ("hi", fhi, bhi, np.minimum),
-        ("rlo", frlo, box_rlo, np.maximum),
-        ("rhi", frhi, box_rhi, np.minimum),
-    ):
+    pt = frontier.pt[src]
+
+    def interval(state: np.ndarray, cube: np.ndarray, cut: np.ufunc) -> np.ndarray:
         mine, theirs = state[src], cube[box]
         value = np.where(pt, mine, cut(mine, theirs))
         value[rows, placed] = theirs[rows, placed]
-        out[name] = value
-    out["pt"][rows, placed] = False
-    return out
+        return value
+
+    lo = interval(frontier.lo, blo, np.maximum)
+    hi = interval(frontier.hi, bhi, np.minimum)
+    rlo = interval(frontier.rlo, box_rlo, np.maximum)
+    rhi = interval(frontier.rhi, box_rhi, np.minimum)
+    placed_pt = pt.copy()
+    placed_pt[rows, placed] = False
+    return _Batch(lo, hi, rlo, rhi, placed_pt, box, first + src, placed)
 
 
-def _expand_start(start: np.ndarray, f_lift: np.ndarray, cubes: CubeIndex):
+def _expand_start(
+    start: np.ndarray, f_lift: np.ndarray, cubes: CubeIndex
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Every placement from S (one state, every limb on its start foothold) as (source local
     state, cube, placed limb) arrays, or None if there are none: limb a into a cube on the
     same walls for the other two limbs whose intervals hold their start footholds."""
@@ -383,7 +421,16 @@ def _expand_start(start: np.ndarray, f_lift: np.ndarray, cubes: CubeIndex):
     return np.zeros(box.size, int), box, np.concatenate(pairs_limb)
 
 
-def _expand_placed(flo, fhi, fpt, fbox, flimb, f_state, f_lift, cubes: CubeIndex):
+def _expand_placed(
+    flo: np.ndarray,
+    fhi: np.ndarray,
+    fpt: np.ndarray,
+    fbox: np.ndarray,
+    flimb: np.ndarray,
+    f_state: np.ndarray,
+    f_lift: np.ndarray,
+    cubes: CubeIndex,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """As _expand_start, for half-states of states entered by a placement (all but S): the cubes
     compatible along the entered limb come from the index, leaving one axis to test."""
     entered = flimb[f_state]
@@ -409,7 +456,16 @@ def _expand_placed(flo, fhi, fpt, fbox, flimb, f_state, f_lift, cubes: CubeIndex
     return src[ok], box[ok], placed[ok]
 
 
-def _backtrack(lo, hi, pt, box, parent, limb, last: int, final_limb: int) -> BoxPath:
+def _backtrack(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    pt: np.ndarray,
+    box: np.ndarray,
+    parent: np.ndarray,
+    limb: np.ndarray,
+    last: int,
+    final_limb: int,
+) -> BoxPath:
     chain = []
     i = last
     while i > 0:

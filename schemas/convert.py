@@ -7,6 +7,7 @@ enforcing the deployment's size limits (:mod:`schemas.limits`); ``output_to_resu
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -58,7 +59,11 @@ def output_to_result(output: PlanOutput) -> PlanResult:
             "exchanges": output.exchanges,
             "steps": [_step(step) for step in output.steps],
             "stats": _stats(output.stats),
-            "diagnosis": jsonable(output.diagnosis) if output.diagnosis is not None else None,
+            "diagnosis": (
+                jsonable(dataclasses.asdict(output.diagnosis))
+                if output.diagnosis is not None
+                else None
+            ),
             "certificate": _certificate(output),
             "proof": _proof(output),
             "undecided": _undecided(output),

@@ -17,6 +17,7 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import platform
 import time
@@ -229,7 +230,8 @@ def _derived_metadata(
         "graph.implicit": bool(output.graph.implicit) if output.graph is not None else None,
     }
     if output.diagnosis is not None or result.get("diagnosis") is not None:
-        meta["diagnosis"] = result.get("diagnosis", output.diagnosis)
+        own = dataclasses.asdict(output.diagnosis) if output.diagnosis is not None else None
+        meta["diagnosis"] = result.get("diagnosis", own)
     return _flatten(meta)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from plan_checker import check_plan
 
 from pcg.cells import candidate_triples
-from pcg.fanout import expand, solve_triples
+from pcg.fanout import permuted_sets, solve_triples
 from pcg.model import PlanInput, PlanOptions, PlanOutput, Stats, Step
 from pcg.pipeline import plan
 from pcg.planning import Planning
@@ -101,12 +101,12 @@ def sets_and_cubes(request: dict, p: int):
     pipeline computes them: (tunnel, sets, cubes) with cubes[i] = (lower, upper) (k, 3) of
     sets[i]."""
     from pcg.cells import candidate_triples
-    from pcg.fanout import expand, solve_triples
+    from pcg.fanout import permuted_sets, solve_triples
 
     tunnel = tunnel_of(request)
     mu, radius = float(request["friction"]), float(request["robot_radius"])
     chunk = solve_triples(walls_array(request), mu, radius, candidate_triples(tunnel, radius), p)
-    sets, cubes = expand(tunnel, mu, chunk.solutions)
+    sets, cubes = permuted_sets(tunnel, mu, chunk.solutions)
     return tunnel, sets, cubes
 
 
@@ -119,6 +119,6 @@ def planning_before_auto(problem: PlanInput) -> tuple[PlanInput, Planning]:
     triples = candidate_triples(tunnel, radius)
     result = solve_triples(walls, float(problem.friction), radius, triples, 1, None)
     solutions = sorted(result.solutions, key=lambda s: (s.triple, s.orientation))
-    sets, set_cubes = expand(tunnel, float(problem.friction), solutions)
+    sets, set_cubes = permuted_sets(tunnel, float(problem.friction), solutions)
     stats = Stats(mode="auto", seconds={"cubes": 0.0})
     return problem, Planning(tunnel, sets, set_cubes, ends, stats, lambda stage, f: None)

@@ -68,4 +68,4 @@ def test_literal_mode_gaits_pass_the_checker(name, p):
         assert best is not None and out.exchanges >= 1
         assert len(result["steps"]) == out.exchanges + 1
     else:
-        assert out.diagnosis["finer_may_help"] is True
+        assert out.diagnosis.finer_may_help is True

@@ -110,16 +110,16 @@ def test_no_path_across_a_gap_names_the_never_reached_walls(mode):
     assert result["steps"] == [] and result["proof"]["kind"] == "disconnected"
     assert result["proof"]["reached_walls"] == [1, 2]
     d = out.diagnosis
-    assert d["reached_walls"] == [1, 2]
-    assert d["never_reached_walls"] == [3, 4]
-    assert d["target_walls_not_reached"] == [3, 4]
-    assert "never walls [3, 4]" in d["message"]
-    assert d["closest_distance"] > 0 and len(d["closest_posture"]) == 3
+    assert d.reached_walls == [1, 2]
+    assert d.never_reached_walls == [3, 4]
+    assert d.target_walls_not_reached == [3, 4]
+    assert "never walls [3, 4]" in d.message
+    assert d.closest_distance > 0 and len(d.closest_posture) == 3
 
 
 def test_no_path_in_auto_mode_is_final():
     out, _ = plan_checked(GAP)
-    assert out.diagnosis["finer_may_help"] is False
+    assert out.diagnosis.finer_may_help is False
 
 
 def test_literal_without_a_gait_is_undecided_and_suggests_the_automatic_mode():
@@ -130,9 +130,9 @@ def test_literal_without_a_gait_is_undecided_and_suggests_the_automatic_mode():
     assert out.undecided.reason == "cubes" and "auto" in out.undecided.message
     assert out.undecided.lower_bound is not None and out.undecided.lower_bound <= 10
     d = out.diagnosis
-    assert d["finer_may_help"] is True
-    assert "auto" in d["message"]
-    assert set(d["reached_walls"]) | set(d["never_reached_walls"]) == {1, 2}
+    assert d.finer_may_help is True
+    assert "auto" in d.message
+    assert set(d.reached_walls) | set(d.never_reached_walls) == {1, 2}
 
 
 def test_auto_mode_keeps_the_requested_tolerance():

@@ -17,6 +17,8 @@ from reference_planner import reference_exchanges
 from support import moved_segment_widths, plan_checked
 from tunnels import R, corridor, winding_centre, with_mode
 
+from pcg.model import Diagnosis
+
 REFERENCE_SPACING = 3.0
 PROFILE = settings(
     derandomize=True,
@@ -41,11 +43,11 @@ def corridor_requests(draw) -> dict:
 
 def assert_diagnosed(out, n_walls: int) -> None:
     d = out.diagnosis
-    assert isinstance(d, dict), "a no_path answer needs a diagnosis"
-    reached, never = d["reached_walls"], d["never_reached_walls"]
+    assert isinstance(d, Diagnosis), "a no_path answer needs a diagnosis"
+    reached, never = d.reached_walls, d.never_reached_walls
     assert reached, "the start's walls are always reached"
     assert sorted(reached + never) == list(range(1, n_walls + 1))
-    assert isinstance(d["message"], str) and d["message"]
+    assert isinstance(d.message, str) and d.message
 
 
 @pytest.mark.slow  # about 45 s: 20 corridors, each planned and searched by the reference

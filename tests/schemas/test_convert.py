@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
 from pcg.model import Certificate, PlanOutput, Proof, Stats, Step, Undecided
+from pcg.model import Diagnosis as PlanDiagnosis
 from schemas.convert import output_to_result
 from schemas.result import Diagnosis, PlanResult, PlanStep
 
+PLAN_DIAGNOSIS = PlanDiagnosis([1, 2], [3, 4], [3, 4], 600.0, [280.0, 310.0, 330.0], False, "no")
 DIAGNOSIS = {
     "reached_walls": [1, 2],
     "never_reached_walls": [3, 4],
@@ -18,7 +21,7 @@ DIAGNOSIS = {
     "closest_distance": 600.0,
     "closest_posture": [280.0, 310.0, 330.0],
     "finer_may_help": False,
-    "message": "no gait exists",
+    "message": "no",
 }
 
 
@@ -93,7 +96,7 @@ def test_a_proof_of_no_path() -> None:
         np.ones((1, 3)),
         np.zeros((1, 3), int),
     )
-    output = PlanOutput("no_path", [], _stats(), diagnosis=dict(DIAGNOSIS), proof=proof)
+    output = PlanOutput("no_path", [], _stats(), diagnosis=PLAN_DIAGNOSIS, proof=proof)
     result = output_to_result(output)
     assert isinstance(result.diagnosis, Diagnosis)
     document = result.model_dump(mode="json")
@@ -110,7 +113,7 @@ def test_a_proof_of_no_path() -> None:
 
 
 def test_undecided_keeps_the_reason_and_extra_diagnosis_fields() -> None:
-    diagnosis = {**DIAGNOSIS, "finer_may_help": True, "grid": np.int64(3)}
+    diagnosis = dataclasses.replace(PLAN_DIAGNOSIS, finer_may_help=True)
     undecided = Undecided("time_budget", np.int64(4), "a larger budget may decide it")
     output = PlanOutput("undecided", [], _stats(), diagnosis=diagnosis, undecided=undecided)
     document = output_to_result(output).model_dump(mode="json")
@@ -119,7 +122,9 @@ def test_undecided_keeps_the_reason_and_extra_diagnosis_fields() -> None:
         "lower_bound": 4,
         "message": "a larger budget may decide it",
     }
-    assert document["diagnosis"]["grid"] == 3  # Diagnosis allows the planner's own fields
+    assert document["diagnosis"]["finer_may_help"] is True
+    # The contract's Diagnosis allows fields beyond its own (a newer planner's).
+    assert Diagnosis.model_validate({**DIAGNOSIS, "grid": 3}).model_dump()["grid"] == 3
     assert json.loads(_json(output_to_result(output))) == document
 
 
