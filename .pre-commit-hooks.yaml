@@ -6,8 +6,11 @@
 # not traversable (or invalid, or undecided) fails with pcg check's lines.
 - id: pcg-check
   name: pcg check (tunnel designs are traversable)
-  description: plan every staged *.tunnel.json with pcg check; fails unless all are traversable
+  description: >-
+    plan every staged design (*.tunnel.json, and *.dxf drawings: a staged sidecar
+    NAME.tunnel.json of NAME.tunnel.dxf checks its drawing) with pcg check; fails unless all
+    are traversable
   entry: pcg check
   language: python
-  files: \.tunnel\.json$
+  files: (?i)\.(tunnel\.json|dxf)$
   require_serial: true

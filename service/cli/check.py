@@ -58,7 +58,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 
 def cmd_check(args: argparse.Namespace) -> int:
     try:
-        names = design_files(args.files)
+        names = design_files(args.files, args.sidecar is None)
     except UsageError as exc:
         return fail(EXIT_INVALID, str(exc))
     try:
@@ -136,16 +136,20 @@ def parse_margin_flag(text: str | None) -> tuple[str, float] | None:
     return field, value
 
 
-def design_files(arguments: Sequence[str]) -> list[str]:
+def design_files(arguments: Sequence[str], sidecars_stand_for_drawings: bool = True) -> list[str]:
     """The designs to check: files as given, and for a directory its ``*.tunnel.json`` and
     ``*.dxf`` files at any depth, sorted (a ``*.tunnel.json`` that is a drawing's sidecar is
     not a design of its own). A directory without designs is a UsageError: a CI job given the
-    wrong one must not pass on no designs."""
+    wrong one must not pass on no designs. With ``sidecars_stand_for_drawings`` (no
+    ``--sidecar``), a ``*.json`` file given that is the sidecar of a drawing beside it stands
+    for that drawing (a pre-commit hook passes the changed files: a changed sidecar changes
+    its drawing's design), each design once."""
     names: list[str] = []
     for argument in arguments:
         directory = Path(argument)
         if not directory.is_dir():
-            names.append(argument)
+            drawing = _drawing_of(directory) if sidecars_stand_for_drawings else None
+            names.append(argument if drawing is None else str(drawing))
             continue
         drawings = {p for p in directory.rglob("*") if p.suffix.lower() == ".dxf" and p.is_file()}
         sidecars = {d.with_suffix(".json") for d in drawings}
@@ -154,7 +158,17 @@ def design_files(arguments: Sequence[str]) -> list[str]:
         if not found:
             raise UsageError(f"{argument}: no designs (*.tunnel.json, *.dxf) in this directory")
         names.extend(str(p) for p in found)
-    return names
+    return list(dict.fromkeys(names))
+
+
+def _drawing_of(path: Path) -> Path | None:
+    """The drawing whose sidecar ``path`` is (``NAME.dxf``, any case, beside ``NAME.json``)."""
+    if path.suffix != ".json" or not path.is_file():
+        return None
+    for suffix in (".dxf", ".DXF", ".Dxf"):
+        if path.with_suffix(suffix).is_file():
+            return path.with_suffix(suffix)
+    return None
 
 
 def check_processes(workers: int, designs: int) -> int:
