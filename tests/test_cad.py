@@ -189,10 +189,14 @@ def test_pieces_that_do_not_meet_or_branch(tmp_path, capsys):
     err = invalid(capsys, "convert", dxf)
     assert err.startswith(
         "layer WALLS holds 3 separate pieces, but a tunnel is drawn as its two sides (or one "
-        "closed outline): LINE handle "
+        "closed outline)"
     )
-    assert err.endswith(" at (40.5, 120), a gap of 0.5; make them meet")
-    assert " ends at (40, 120) and LINE handle " in err
+    assert "closed outline); the closest ends of two of them: LINE handle " in err
+    assert " at (40, 120) and LINE handle " in err
+    assert err.endswith(
+        " at (40.5, 120), a gap of 0.5: make them meet, or move a piece that is not a wall to "
+        "another layer"
+    )
     # A LINE drawn twice makes three ends meet.
     segments[2] = ((40, 120), (40, 300))
     dxf = sidecar(draw_lines(tmp_path / "twice.dxf", [*segments, segments[1]]), STRAIGHT)

@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 import cad_drawings as cad  # noqa: E402
 from plan_checker import assert_valid_plan  # noqa: E402
-from tunnels import EXAMPLE_NAMES, example  # noqa: E402
+from tunnels import EXAMPLES_DIR, example  # noqa: E402
 
 from service.cli import main  # noqa: E402
 
@@ -98,7 +98,9 @@ def test_the_sides_reversed_renumbered_or_shuffled_read_the_same(tmp_path, capsy
     assert all(r == PAPER for r in reads)  # exactly: the same floats whatever the order
 
 
-@pytest.mark.parametrize("name", [n for n in EXAMPLE_NAMES if n != "straight"])
+@pytest.mark.parametrize(
+    "name", sorted({p.stem for p in EXAMPLES_DIR.glob("*.json")} - {"straight"})
+)
 def test_a_packaged_example_drawn_shuffled_reads_as_itself(tmp_path, capsys, name):
     # Each example's wall 1 leaves its lowest mouth on the right: the order read from geometry.
     request = example(name)

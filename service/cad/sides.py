@@ -17,9 +17,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from service.cad.entities import Piece, Point
 from service.cad.errors import CadError, xy
+
+if TYPE_CHECKING:
+    from ezdxf.edgeminer import Deposit, Edge
 
 SNAP = 1e-9
 """Ends closer than this fraction of the drawing's extent meet (rounding in the DXF text)."""
@@ -84,10 +88,10 @@ def _extent(points: Sequence[Point]) -> float:
     return float(max(max(xs) - min(xs), max(ys) - min(ys)))
 
 
-def _refuse_junctions(deposit: object, edges: Sequence[object], layer: str) -> None:
+def _refuse_junctions(deposit: Deposit, edges: Sequence[Edge], layer: str) -> None:
     for edge in edges:
-        for end in (edge.start, edge.end):  # type: ignore[attr-defined]
-            linked = deposit.edges_linked_to(end)  # type: ignore[attr-defined]
+        for end in (edge.start, edge.end):
+            linked = deposit.edges_linked_to(end)
             if len(linked) > 2:
                 names = ", ".join(sorted({str(e.payload) for e in linked}))
                 raise CadError(
@@ -97,13 +101,13 @@ def _refuse_junctions(deposit: object, edges: Sequence[object], layer: str) -> N
                 )
 
 
-def _side(chain: Sequence[object], gap: float) -> _Side:
+def _side(chain: Sequence[Edge], gap: float) -> _Side:
     """A chain of the edge miner (edges in order, each possibly reversed) as points; where two
     ends meet within the gap, at their midpoint (the same whichever was drawn first)."""
     first = chain[0]
-    points: list[Point] = [(first.start.x, first.start.y)]  # type: ignore[attr-defined]
+    points: list[Point] = [(first.start.x, first.start.y)]
     for edge in chain:
-        start, end = edge.start, edge.end  # type: ignore[attr-defined]
+        start, end = edge.start, edge.end
         last = points[-1]
         if (start.x, start.y) != last:
             points[-1] = ((last[0] + start.x) / 2, (last[1] + start.y) / 2)
@@ -112,7 +116,7 @@ def _side(chain: Sequence[object], gap: float) -> _Side:
         if points[0] != points[-1]:
             joint = ((points[0][0] + points[-1][0]) / 2, (points[0][1] + points[-1][1]) / 2)
             points[0] = points[-1] = joint
-    return _Side(points, [str(edge.payload) for edge in chain])  # type: ignore[attr-defined]
+    return _Side(points, [str(edge.payload) for edge in chain])
 
 
 def _area(points: Sequence[Point]) -> float:
@@ -182,6 +186,7 @@ def _too_many(chains: Sequence[_Side], closed: Sequence[_Side], layer: str) -> s
         return f"{head}: {outline.sources[0]} closes on itself at {xy(outline.points[0])}"
     (p, p_source, _), (q, q_source, _) = min(pairs, key=lambda pq: math.dist(pq[0][0], pq[1][0]))
     return (
-        f"{head}: {p_source} ends at {xy(p)} and {q_source} at {xy(q)}, a gap of "
-        f"{math.dist(p, q):.6g}; make them meet"
+        f"{head}; the closest ends of two of them: {p_source} at {xy(p)} and {q_source} at "
+        f"{xy(q)}, a gap of {math.dist(p, q):.6g}: make them meet, or move a piece that is "
+        f"not a wall to another layer"
     )
