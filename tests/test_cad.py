@@ -289,3 +289,26 @@ def test_a_sidecar_given_to_check_stands_for_its_drawing(tmp_path):
     assert design_files(given) == expected
     # With --sidecar the JSON beside a drawing is not its sidecar: every file as given.
     assert design_files(given, sidecars_stand_for_drawings=False) == given
+
+
+def test_a_block_entity_keeps_its_own_layer_and_layer_0_takes_the_inserts(tmp_path, capsys):
+    doc, msp = drawing()
+    block = doc.blocks.new("MIXED")
+    block.add_line((0, 0), (0, 300))  # layer 0: on WALLS where the INSERT is
+    block.add_line((5, 0), (5, 300), dxfattribs={"layer": "NOTES"})  # stays on NOTES
+    block.add_line((-80, 300), (-80, 0), dxfattribs={"layer": "WALLS"})  # on WALLS anywhere
+    msp.add_blockref("MIXED", (40, 0), dxfattribs={"layer": "WALLS"})
+    msp.add_blockref("MIXED", (1000, 0), dxfattribs={"layer": "OTHER"})  # only its WALLS line
+    doc.saveas(tmp_path / "d.dxf")
+    code, out, err = run(capsys, "convert", sidecar(tmp_path / "d.dxf", STRAIGHT))
+    # Three walls: x = 40 and x = -40 of the first INSERT, x = 920 of the second.
+    assert code == 2 and "holds 3 separate pieces" in err, err
+    doc.modelspace().delete_entity(doc.modelspace().query("INSERT")[1])
+    doc.saveas(tmp_path / "d.dxf")
+    code, out, err = run(capsys, "convert", tmp_path / "d.dxf")
+    assert code == 0, err
+    assert json.loads(out)["tunnel"]["walls"] == [
+        {"start": [40, 0], "end": [40, 300]},
+        {"start": [-40, 300], "end": [-40, 0]},
+    ]
+    assert "wall 1 = LINE in block MIXED (INSERT handle " in err

@@ -233,3 +233,103 @@ def test_posture_points_snap_within_the_tolerance_or_are_refused(tmp_path, capsy
     assert invalid(capsys, "convert", dxf).startswith(
         "target_points: must be three drawing points [[x, y], [x, y], [x, y]] (limbs 1, 2, 3)"
     )
+
+
+def distance_to_walls(point, walls: list[dict]) -> float:
+    def to_wall(wall: dict) -> float:
+        (ax, ay), (bx, by) = wall["start"], wall["end"]
+        dx, dy = bx - ax, by - ay
+        t = max(0.0, min(1.0, ((point[0] - ax) * dx + (point[1] - ay) * dy) / (dx * dx + dy * dy)))
+        return math.hypot(point[0] - ax - t * dx, point[1] - ay - t * dy)
+
+    return min(to_wall(w) for w in walls)
+
+
+@pytest.mark.parametrize("chord", [0.5, 0.05])
+def test_a_spline_a_bulge_and_an_ellipse_stay_within_the_chord_error(tmp_path, capsys, chord):
+    # A straight-ish tunnel 80 wide: its right side a SPLINE through fit points, its left side
+    # an LWPOLYLINE with an arc segment (bulge) followed by half an ELLIPSE, all bulging into
+    # the rock. Every point of each curve (sampled 2000 times by ezdxf's own evaluation, not
+    # by the reader's flattening) is within the chord error of the walls read.
+    doc = cad.new_drawing()
+    msp, walls = doc.modelspace(), {"layer": "WALLS"}
+    spline = msp.add_spline_control_frame(
+        [(40, 0), (46, 100), (44, 200), (40, 300)], dxfattribs=walls
+    )
+    bulge = math.tan(math.radians(20) / 4)  # a 20 degree arc, turning left into the rock
+    msp.add_lwpolyline([(-40, 300, bulge), (-40, 150, 0)], "xyb", dxfattribs=walls)
+    ellipse = msp.add_ellipse(
+        (-40, 75),
+        major_axis=(0, 75),
+        ratio=0.1,
+        start_param=0,
+        end_param=math.pi,
+        dxfattribs=walls,
+    )
+    dxf = tmp_path / "curves.dxf"
+    doc.saveas(dxf)
+    flags = ["--friction", "0.5", "--robot-radius", "60", "--chord", chord]
+    flags += ["--start-points", 40, 10, -45, 20, 40, 30]  # near the curves: snapped
+    flags += ["--target-points", 40, 260, -44, 270, 40, 280]
+    code, out, err = run(capsys, "convert", dxf, *flags)
+    assert code == 0, err
+    read = json.loads(out)["tunnel"]["walls"]
+    samples = list(spline.construction_tool().approximate(2000))
+    samples += list(ellipse.vertices(ellipse.params(2000)))
+    chord_length = 150.0
+    radius = chord_length / 2 / math.sin(math.radians(10))
+    # A positive bulge turns left (counter-clockwise): heading down, the centre is at +x.
+    centre_x = -40 + math.sqrt(radius**2 - (chord_length / 2) ** 2)
+    for k in range(2001):
+        angle = math.radians(-10 + 20 * k / 2000)
+        samples.append((centre_x - radius * math.cos(angle), 225 + radius * math.sin(angle)))
+    assert max(distance_to_walls(p, read) for p in samples) <= chord * (1 + 1e-9)
+    assert "curves: 3 flattened with a chord error of at most " in err
+    # The walls run with the free space on their left: the right side up, the left side down.
+    assert read[0]["start"] == [40, 0] and read[-1]["end"] == [-40, 0]
+
+
+def test_a_closed_outline_opens_at_its_mouths(tmp_path, capsys):
+    # The paper tunnel as one closed LWPOLYLINE, clockwise, its mouths drawn too.
+    first, second = cad.sides_of(PAPER)
+    doc = cad.new_drawing()
+    outline = (first + second)[::-1]
+    doc.modelspace().add_lwpolyline(outline, close=True, dxfattribs={"layer": "WALLS"})
+    dxf = tmp_path / "outline.dxf"
+    doc.saveas(dxf)
+    bottom = [(a + b) / 2 for a, b in zip(second[-1], first[0], strict=True)]
+    top = [(a + b) / 2 for a, b in zip(first[-1], second[0], strict=True)]
+    cad.write_sidecar(dxf, PAPER, mouths=[top, bottom])
+    code, out, err = run(capsys, "convert", dxf)
+    assert code == 0, err
+    assert json.loads(out) == PAPER
+    assert "layer WALLS: 6 walls in 2 side(s)" in err
+    # With --mouth (within the snap tolerance of the segment), or one mouth: a dead end.
+    near = [bottom[0], bottom[1] + 1]
+    code, out, _ = run(capsys, "convert", dxf, "-q", "--mouth", *top, "--mouth", *near)
+    assert code == 0 and json.loads(out) == PAPER
+    cad.write_sidecar(dxf, PAPER, points=True)
+    code, out, err = run(capsys, "convert", dxf, "--mouth", *bottom)
+    assert code == 0, err
+    dead_end = json.loads(out)["tunnel"]["walls"]  # the top mouth is wall 4 now
+    assert dead_end[:3] + dead_end[4:] == PAPER["tunnel"]["walls"]
+    assert dead_end[3] == {"start": PAPER["tunnel"]["walls"][2]["end"], "end": list(second[0])}
+    far = [bottom[0], bottom[1] - 10]
+    err = invalid(capsys, "convert", dxf, "--mouth", *top, "--mouth", *far)
+    assert err.startswith(f"mouths[1]: the point ({far[0]:.6g}, {far[1]:.6g}) is 10 cm from ")
+    assert err.endswith(", more than the snap tolerance 3 cm")
+    # Without mouths the outline is a closed room: every segment a wall, from the lowest
+    # vertex (the least y, then the least x) counter-clockwise.
+    code, out, err = run(capsys, "convert", dxf)
+    assert code == 0, err
+    room = json.loads(out)
+    assert room["tunnel"]["walls"][0] == {"start": [-55.0, 0.0], "end": [55.0, 0.0]}
+    assert room["tunnel"]["walls"][1:4] == PAPER["tunnel"]["walls"][:3]
+    assert "layer WALLS: 8 walls in a closed outline" in err
+    assert room["start"][1:] == pytest.approx([111.0, 131.0])  # 110 more: the bottom wall
+    # Mouths of a drawing with two sides are refused.
+    lines = cad.draw_lines(PAPER, tmp_path / "lines.dxf")
+    cad.write_sidecar(lines, PAPER, mouths=[top])
+    assert invalid(capsys, "convert", lines).startswith(
+        "mouths: the walls on layer WALLS are not one closed outline"
+    )

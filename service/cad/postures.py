@@ -56,6 +56,11 @@ def snap_posture(
     return snapped
 
 
+def distance_to_segment(p: Point, a: Point, b: Point) -> float:
+    """How far ``p`` is from the segment a-b."""
+    return _project(p, Wall(a, b, ""))[1]
+
+
 def _project(p: Point, wall: Wall) -> tuple[float, float]:
     """(t, distance): the foot of ``p`` on the wall as a fraction of it, and how far it is."""
     a, b = wall.start, wall.end

@@ -7,7 +7,8 @@ a sidecar JSON (``design.json`` beside ``design.dxf``, or ``CadOptions.sidecar``
 sidecar may also hold the reading's own fields, CAD_FIELDS, which are not request fields:
 ``layer``, ``units`` (the unit of the sidecar's lengths: service.cad.units), ``chord`` and
 ``snap`` (request units), ``start_points`` and ``target_points`` (drawing points, snapped to
-the walls: service.cad.postures).
+the walls: service.cad.postures) and ``mouths`` (drawing points on the mouth segments of a
+closed outline, which are left out: service.cad.sides).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ SNAP_FRACTION = 0.05
 """The default snap tolerance of posture points: this fraction of the robot radius (at least
 the chord error, so a point drawn on a curve snaps to its chords)."""
 
-CAD_FIELDS = ("layer", "units", "chord", "snap", "start_points", "target_points")
+CAD_FIELDS = ("layer", "units", "chord", "snap", "start_points", "target_points", "mouths")
 """Sidecar fields that say how to read the drawing (not request fields)."""
 
 REQUIRED_FIELDS = {
@@ -69,6 +70,7 @@ class CadOptions:
     units: str | None = None
     chord: float | None = None
     snap: float | None = None
+    mouths: tuple[Point, ...] | None = None
 
 
 @dataclass
@@ -183,7 +185,11 @@ def read_drawing(path: Path, options: CadOptions | None = None) -> CadReading:
     chord = _length(overrides["chord"], reading_fields, "chord", CHORD_FRACTION * radius)
     snap = _length(overrides["snap"], reading_fields, "snap", max(SNAP_FRACTION * radius, chord))
     pieces = wall_pieces(drawing, layer, chord / units.factor)
-    walls, sides = tunnel_walls(pieces.pieces, layer)
+    mouths = options.mouths
+    if mouths is None and "mouths" in reading_fields:
+        mouths = _mouths(reading_fields["mouths"])
+    unit = f" {units.drawing_unit}" if units.drawing_unit else ""
+    walls, sides = tunnel_walls(pieces.pieces, layer, mouths or (), snap / units.factor, unit)
     f = units.factor
     document["tunnel"] = {
         "walls": [
@@ -314,6 +320,19 @@ def _points(value: Any, name: str) -> PosturePoints:
         )
     a, b, c = ((float(p[0]), float(p[1])) for p in value)
     return a, b, c
+
+
+def _mouths(value: Any) -> tuple[Point, ...]:
+    ok = isinstance(value, list) and 1 <= len(value) <= 2
+    ok = ok and all(
+        isinstance(p, list) and len(p) == 2 and all(_is_number(c) for c in p) for p in value
+    )
+    if not ok:
+        raise CadError(
+            f"mouths: must be one or two drawing points [[x, y], [x, y]] on the mouths of a "
+            f"closed outline, got {json.dumps(value)[:80]}"
+        )
+    return tuple((float(p[0]), float(p[1])) for p in value)
 
 
 def _check_postures(reading: CadReading) -> None:

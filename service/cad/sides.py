@@ -48,8 +48,17 @@ class _Side:
         return _Side(self.points[::-1], self.sources[::-1])
 
 
-def tunnel_walls(pieces: Sequence[Piece], layer: str) -> tuple[list[Wall], int]:
-    """The walls in request order and the number of sides (1 or 2). Raises CadError."""
+def tunnel_walls(
+    pieces: Sequence[Piece],
+    layer: str,
+    mouths: Sequence[Point] = (),
+    tolerance: float = 0.0,
+    unit: str = "",
+) -> tuple[list[Wall], int]:
+    """The walls in request order and the number of sides (1 or 2). ``mouths`` are points on
+    the segments of a closed outline that are its mouths (within ``tolerance``, drawing
+    units; ``unit`` names them): those segments are left out, opening the outline into
+    its sides. Raises CadError."""
     from ezdxf import edgeminer
     from ezdxf.math import Vec3
 
@@ -67,7 +76,14 @@ def tunnel_walls(pieces: Sequence[Piece], layer: str) -> tuple[list[Wall], int]:
     _refuse_junctions(deposit, edges, layer)
     chains = [_side(chain, gap) for chain in edgeminer.find_all_simple_chains(deposit)]
     closed = [side for side in chains if side.points[0] == side.points[-1]]
-    if len(chains) == 1 and closed:
+    if mouths and not (len(chains) == 1 and closed):
+        raise CadError(
+            f"mouths: the walls on layer {layer} are not one closed outline, so they have no "
+            f"mouths to open (the gaps between the sides are the mouths)"
+        )
+    if len(chains) == 1 and closed and mouths:
+        sides = _opened(closed[0], mouths, tolerance, unit)
+    elif len(chains) == 1 and closed:
         sides = [_outline(closed[0])]
     elif len(chains) == 1:
         sides = [chains[0] if _area(chains[0].points) > 0 else chains[0].reversed()]
@@ -134,6 +150,47 @@ def _outline(side: _Side) -> _Side:
     k = min(range(len(ring)), key=lambda i: (ring[i][1], ring[i][0]))
     ring, sources = ring[k:] + ring[:k], sources[k:] + sources[:k]
     return _Side([*ring, ring[0]], sources)
+
+
+def _opened(outline: _Side, mouths: Sequence[Point], tolerance: float, unit: str) -> list[_Side]:
+    """A closed outline without the segments nearest the mouth points: its sides."""
+    from service.cad.postures import distance_to_segment
+
+    if len(mouths) > 2:
+        raise CadError(f"mouths: a tunnel has at most two mouths, got {len(mouths)} points")
+    ring = outline.points
+    cut: list[int] = []
+    for k, point in enumerate(mouths):
+        gaps = [distance_to_segment(point, a, b) for a, b in zip(ring, ring[1:], strict=False)]
+        nearest = min(range(len(gaps)), key=lambda i: (gaps[i], i))
+        if gaps[nearest] > tolerance:
+            raise CadError(
+                f"mouths[{k}]: the point {xy(point)} is {gaps[nearest]:.6g}{unit} from the "
+                f"closed outline ({outline.sources[nearest]}), more than the snap tolerance "
+                f"{tolerance:.6g}{unit}"
+            )
+        if nearest in cut:
+            raise CadError(
+                f"mouths: both points are on the same segment of the outline "
+                f"({outline.sources[nearest]} from {xy(ring[nearest])} to "
+                f"{xy(ring[nearest + 1])})"
+            )
+        cut.append(nearest)
+    n = len(outline.sources)
+    first = sorted(cut)[0]
+    # Walk the ring from just after the first mouth; each mouth ends a side.
+    order = [(first + 1 + k) % n for k in range(n)]
+    sides: list[_Side] = []
+    for i in order:
+        if i in cut:
+            continue
+        if not sides or (i - 1) % n in cut:
+            sides.append(_Side([ring[i]], []))
+        sides[-1].points.append(ring[i + 1])
+        sides[-1].sources.append(outline.sources[i])
+    if len(sides) == 1:  # one mouth, or two side by side: a dead end
+        return [sides[0] if _area(sides[0].points) > 0 else sides[0].reversed()]
+    return _two_sides(sides[0], sides[1])
 
 
 def _two_sides(a: _Side, b: _Side) -> list[_Side]:

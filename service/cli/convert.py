@@ -75,6 +75,15 @@ def add_drawing_arguments(parser: argparse.ArgumentParser) -> None:
         "robot radius)",
     )
     group.add_argument(
+        "--mouth",
+        type=float,
+        nargs=2,
+        action="append",
+        metavar=("X", "Y"),
+        help="a point on a mouth of a closed outline (twice for two mouths): that segment is "
+        "left out, opening the outline into the tunnel's sides",
+    )
+    group.add_argument(
         "--snap",
         type=float,
         metavar="LENGTH",
@@ -96,6 +105,7 @@ def drawing_options(args: argparse.Namespace) -> CadOptions:
         units=args.units,
         chord=args.chord,
         snap=args.snap,
+        mouths=None if args.mouth is None else tuple((x, y) for x, y in args.mouth),
     )
 
 
