@@ -162,9 +162,18 @@ def test_a_shallow_arc_is_flattened_within_the_chord_error(tmp_path, capsys, cho
     assert 0.9 * max(errors) <= measured <= bound
     # The footholds, given as drawing points, land where the JSON request puts them.
     assert read["start"][1:] == pytest.approx(PAPER["start"][1:], abs=1e-9)
-    code, text, _ = run(capsys, "plan", dxf, *options, *FAST)
+    archive = tmp_path / "arc.mcap"
+    mcap = ["--mcap", archive] if chord is None else []  # once: writing it takes a while
+    code, text, _ = run(capsys, "plan", dxf, *options, *FAST, *mcap)
     assert code == 0
     assert_valid_plan(read, json.loads(text))
+    if mcap:  # the archive records how the drawing was read: convert's lines
+        from mcap.reader import make_reader
+
+        with archive.open("rb") as stream:
+            (record,) = [m for m in make_reader(stream).iter_metadata() if m.name == "pcg"]
+        lines = record.metadata["cad_reading"].splitlines()
+        assert lines == [x.removeprefix("pcg convert: ") for x in err.splitlines()]
 
 
 def test_a_sidecar_in_cm_with_a_drawing_in_mm(tmp_path, capsys):

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 from pydantic import ValidationError
 
 from service.atomic import write_bytes_atomic
-from service.cad import CadError, CadOptions, is_drawing, read_request
+from service.cad import CadError, CadOptions, CadReading, is_drawing, read_drawing
 
 if TYPE_CHECKING:
     from pcg.model import PlanInput, ProgressCallback
@@ -68,20 +68,28 @@ def load_request(
 ) -> dict[str, Any]:
     """The request document from a file, stdin (``-``), a packaged example or a DXF drawing
     (``*.dxf``: walls from its layer, the rest from its sidecar and ``cad``; service.cad)."""
+    return load_design(path, example, cad)[0]
+
+
+def load_design(
+    path: str | None, example: str | None, cad: CadOptions | None = None
+) -> tuple[dict[str, Any], CadReading | None]:
+    """load_request's document, and for a drawing how it was read (None otherwise)."""
     from schemas.examples import load_example
 
     if example is not None:
         try:
-            return load_example(example)
+            return load_example(example), None
         except KeyError as exc:
             raise UsageError(str(exc.args[0])) from None
     if path is None:
         raise UsageError("give a REQUEST.json file (or - for stdin) or --example NAME")
     if is_drawing(path):
         try:
-            return read_request(Path(path), cad)
+            reading = read_drawing(Path(path), cad)
         except CadError as exc:
             raise UsageError(str(exc)) from None
+        return reading.request, reading
     try:
         text = sys.stdin.read() if path == "-" else Path(path).read_text(encoding="utf-8")
     except OSError as exc:
@@ -97,7 +105,7 @@ def load_request(
         ) from None
     if not isinstance(data, dict):
         raise UsageError("the request must be a JSON object")
-    return data
+    return data, None
 
 
 def check_document_size(size: int) -> None:

@@ -17,7 +17,7 @@ from service.cli.common import (
     WORKERS_HELP,
     UsageError,
     fail,
-    load_request,
+    load_design,
     output_errors,
     parse_time_budget,
     plan_document,
@@ -54,7 +54,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 def cmd_plan(args: argparse.Namespace) -> int:
     try:
         time_budget = parse_time_budget(args.time_budget, bool(args.server))
-        document = load_request(args.request, args.example, drawing_options(args))
+        document, reading = load_design(args.request, args.example, drawing_options(args))
     except UsageError as exc:
         return fail(EXIT_INVALID, str(exc))
     label = args.request or args.example
@@ -85,6 +85,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         from service.archive.writer import write_archive
 
         meta = {"written_by": "pcg plan", "planning_seconds": f"{outcome.seconds:.3f}"}
+        if reading is not None:  # how the drawing was read: units, chord error, walls
+            meta["cad_reading"] = "\n".join(reading.summary())
         with output_errors("--mcap", args.mcap):
             write_archive(Path(args.mcap), document, outcome.output, outcome.result, meta)
     if args.svg and not args.server:
