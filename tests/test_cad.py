@@ -312,3 +312,16 @@ def test_a_block_entity_keeps_its_own_layer_and_layer_0_takes_the_inserts(tmp_pa
         {"start": [-40, 300], "end": [-40, 0]},
     ]
     assert "wall 1 = LINE in block MIXED (INSERT handle " in err
+
+
+def test_a_block_inside_itself_is_refused(tmp_path, capsys):
+    doc, msp = drawing()
+    block = doc.blocks.new("LOOP")
+    block.add_line((0, 0), (0, 300))
+    block.add_blockref("LOOP", (80, 0))
+    insert = msp.add_blockref("LOOP", (40, 0), dxfattribs={"layer": "WALLS"})
+    doc.saveas(tmp_path / "d.dxf")
+    assert invalid(capsys, "convert", sidecar(tmp_path / "d.dxf", STRAIGHT)) == (
+        f"INSERT in block LOOP in block LOOP (INSERT handle {insert.dxf.handle}): the block LOOP "
+        f"contains itself"
+    )

@@ -73,7 +73,7 @@ def wall_pieces(drawing: Drawing, layer: str, chord: float) -> Pieces:
     CadError for an entity that cannot be a wall and for an empty layer."""
     found = Pieces()
     wanted = layer.casefold()
-    for entity, where in _entities(drawing.modelspace(), wanted, None, ""):
+    for entity, where in _entities(drawing.modelspace(), wanted, None, "", ()):
         kind = entity.dxftype()
         if kind in ANNOTATIONS:
             found.skipped[kind] += 1
@@ -99,10 +99,11 @@ def wall_pieces(drawing: Drawing, layer: str, chord: float) -> Pieces:
 
 
 def _entities(
-    entities: Any, wanted: str, inherited: str | None, where: str
+    entities: Any, wanted: str, inherited: str | None, where: str, blocks: tuple[str, ...]
 ) -> Iterator[tuple[DXFGraphic, str]]:
     """The entities on the wanted layer, INSERTs exploded; ``inherited`` is the layer of the
-    INSERT whose block holds ``entities`` (None in the model space), ``where`` names it."""
+    INSERT whose block holds ``entities`` (None in the model space), ``where`` names it and
+    ``blocks`` are the blocks it is inside (a block inside itself is refused)."""
     for entity in entities:
         own = str(entity.dxf.get("layer", "0"))
         layer = inherited if inherited is not None and own == "0" else own
@@ -111,9 +112,12 @@ def _entities(
             handle = insert.dxf.get("handle")
             tag = f" (INSERT handle {handle})" if handle else ""
             inner = f" in block {insert.dxf.name}{tag}{where}"
+            if insert.dxf.name in blocks:
+                raise CadError(f"INSERT{inner}: the block {insert.dxf.name} contains itself")
             copies = list(insert.multi_insert()) if insert.mcount > 1 else [insert]
             for copy in copies:
-                yield from _entities(_block(copy, inner), wanted, layer, inner)
+                inside = (*blocks, insert.dxf.name)
+                yield from _entities(_block(copy, inner), wanted, layer, inner, inside)
         elif layer.casefold() == wanted:
             yield entity, where
 

@@ -170,20 +170,13 @@ def read_drawing(path: Path, options: CadOptions | None = None) -> CadReading:
     code = int(drawing.header.get("$INSUNITS", 0))
     units = resolve_units(code, options.units, _text(reading_fields, "units", where), str(where))
     _scale_sidecar(document, reading_fields, units.sidecar)
-    overrides = {
-        "friction": options.friction,
-        "robot_radius": options.robot_radius,
-        "chord": options.chord,
-        "snap": options.snap,
-    }
     for name in ("friction", "robot_radius"):
-        if overrides[name] is not None:
-            document[name] = overrides[name]
-    for name in ("friction", "robot_radius"):
+        if getattr(options, name) is not None:
+            document[name] = getattr(options, name)
         _require(document, name, where)
     radius = _positive(document["robot_radius"], "robot_radius")
-    chord = _length(overrides["chord"], reading_fields, "chord", CHORD_FRACTION * radius)
-    snap = _length(overrides["snap"], reading_fields, "snap", max(SNAP_FRACTION * radius, chord))
+    chord = _length(options.chord, reading_fields, "chord", CHORD_FRACTION * radius)
+    snap = _length(options.snap, reading_fields, "snap", max(SNAP_FRACTION * radius, chord))
     pieces = wall_pieces(drawing, layer, chord / units.factor)
     mouths = options.mouths
     if mouths is None and "mouths" in reading_fields:
