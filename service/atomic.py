@@ -2,12 +2,17 @@
 
 Every job file (plan JSON, MCAP archive, SVG) is written through :func:`atomic_file`: a temporary
 file in the same directory, fsynced, renamed over the target with :func:`os.replace`, and the
-directory fsynced so that the rename itself survives a power loss.
+directory fsynced so that the rename itself survives a power loss. The temporary file is created
+afresh (``O_EXCL | O_NOFOLLOW``: a symlink planted under its name is not followed), and the rename
+replaces a symlink at ``path`` rather than its target, so a write into the data dir never lands
+outside it. Files a command writes for its user go through :mod:`service.outputs`, which keeps a
+symlink, a device or a FIFO there.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import threading
@@ -26,7 +31,7 @@ def atomic_file(path: Path) -> Iterator[BinaryIO]:
     # Unique per process and thread: two writers of one path never share a temporary file.
     tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.tmp")
     try:
-        with open(tmp, "wb") as stream:
+        with _create(tmp) as stream:
             yield stream
             stream.flush()
             os.fsync(stream.fileno())
@@ -36,6 +41,25 @@ def atomic_file(path: Path) -> Iterator[BinaryIO]:
             tmp.unlink()
         raise
     fsync_dir(path.parent)
+
+
+def _create(tmp: Path) -> BinaryIO:
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(tmp, flags, 0o666)
+    except FileExistsError:  # left by a killed process of the same pid, or planted: not ours
+        tmp.unlink()
+        fd = os.open(tmp, flags, 0o666)
+    return os.fdopen(fd, "wb")
+
+
+def job_folder(directory: Path) -> Path:
+    """``directory`` (a job's folder in the data dir), made if missing; OSError (ELOOP) when it
+    is a symlink, which would take the job's files out of the data dir."""
+    directory.mkdir(parents=True, exist_ok=True)
+    if directory.is_symlink():
+        raise OSError(errno.ELOOP, "a symlink, not a folder of the data dir", str(directory))
+    return directory
 
 
 def write_bytes_atomic(path: Path, data: bytes) -> None:

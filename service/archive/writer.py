@@ -64,6 +64,7 @@ __all__ = [
     "read_archive",
     "validate_archive",
     "write_archive",
+    "write_archive_to",
 ]
 
 _NS = 1_000_000_000
@@ -148,8 +149,21 @@ def write_archive(
     metadata : extra key-values for the ``pcg`` metadata record (nested dicts become dotted
         keys, non-strings JSON); they override the derived ones.
     """
+    with atomic_file(Path(path)) as stream:
+        write_archive_to(stream, request, output, result, metadata)
+
+
+def write_archive_to(
+    stream: BinaryIO,
+    request: dict[str, Any],
+    output: PlanOutput,
+    result: dict[str, Any],
+    metadata: dict[str, str],
+) -> None:
+    """Write the plan archive (:func:`write_archive`) to ``stream`` front to back (it may be a
+    pipe: only ``write`` and ``tell`` are used)."""
     tunnel = _tunnel_of(request)
-    with atomic_file(Path(path)) as stream, _ArchiveWriter(stream) as w:
+    with _ArchiveWriter(stream) as w:
         _write_all(w, tunnel, request, output, result, metadata)
 
 

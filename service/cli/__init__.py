@@ -10,7 +10,9 @@ reason), 1 the planner failed (problem too large).
 ``pcg gc`` deletes old finished jobs of a data dir (0, or 2 for an unusable data dir).
 ``pcg margin`` varies friction or robot_radius (0 with the report, 2 invalid input, 1 a probe
 failed).
-Every output file is written atomically; one that cannot be written exits 2 (OutputError).
+Every output file goes through service.outputs (a regular file is replaced atomically; a symlink's
+target likewise; a device or a FIFO is written in place; ``-`` is stdout); one that cannot be
+written exits 2 (OutputError).
 """
 
 from __future__ import annotations

@@ -10,12 +10,12 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 from pydantic import ValidationError
 
-from service.atomic import write_bytes_atomic
 from service.cad import CadError, CadOptions, is_drawing, read_request
+from service.outputs import output_file
 
 if TYPE_CHECKING:
     from pcg.model import PlanInput, ProgressCallback
@@ -41,12 +41,21 @@ def output_errors(option: str, path: str | Path) -> Iterator[None]:
         raise OutputError(f"{option} {path}: cannot write: {exc.strerror or exc}") from None
 
 
+@contextlib.contextmanager
+def output_stream(option: str, path: str | Path) -> Iterator[BinaryIO]:
+    """The stream of an output file (:func:`service.outputs.output_file`: a regular file is
+    replaced atomically, so a reader, or a CI step after a kill or a full disk, sees the old
+    file or the whole new one; a symlink's target likewise; a device or a FIFO is written in
+    place; ``-`` is stdout); an OSError becomes :class:`OutputError`."""
+    with output_errors(option, path), output_file(path) as stream:
+        yield stream
+
+
 def write_output(option: str, path: str | Path, content: str | bytes) -> None:
-    """Write an output file atomically (:func:`service.atomic.write_bytes_atomic`): a reader,
-    or a CI step after a kill or a full disk, sees the old file or the whole new one."""
+    """Write an output file (:func:`output_stream`)."""
     data = content.encode("utf-8") if isinstance(content, str) else content
-    with output_errors(option, path):
-        write_bytes_atomic(Path(path), data)
+    with output_stream(option, path) as stream:
+        stream.write(data)
 
 
 @dataclass

@@ -38,6 +38,7 @@ from service.cli.common import (
     load_request,
     one_line,
     output_errors,
+    output_stream,
     plan_document,
     planner_input,
     verdict,
@@ -369,12 +370,12 @@ def run_probe(
     if outcome.result is None:
         return ProbeRun(value, outcome.seconds, error=outcome.error, code=outcome.code)
     if mcap_dir:
-        from service.archive.writer import write_archive
+        from service.archive.writer import write_archive_to
 
         meta = {"written_by": "pcg margin", "planning_seconds": f"{outcome.seconds:.3f}"}
         path = Path(mcap_dir) / f"{vary}-{value:g}.mcap"
-        with output_errors("--mcap", path):  # exits 2, from a pool's process too
-            write_archive(path, probe, outcome.output, outcome.result, meta)
+        with output_stream("--mcap", path) as stream:  # exits 2, from a pool's process too
+            write_archive_to(stream, probe, outcome.output, outcome.result, meta)
     return ProbeRun(value, outcome.seconds, result=outcome.result, code=outcome.code)
 
 

@@ -18,7 +18,7 @@ from service.cli.common import (
     UsageError,
     fail,
     load_request,
-    output_errors,
+    output_stream,
     parse_time_budget,
     plan_document,
     verdict,
@@ -82,11 +82,11 @@ def cmd_plan(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(text + "\n")
     if args.mcap and not args.server:
-        from service.archive.writer import write_archive
+        from service.archive.writer import write_archive_to
 
         meta = {"written_by": "pcg plan", "planning_seconds": f"{outcome.seconds:.3f}"}
-        with output_errors("--mcap", args.mcap):
-            write_archive(Path(args.mcap), document, outcome.output, outcome.result, meta)
+        with output_stream("--mcap", args.mcap) as stream:
+            write_archive_to(stream, document, outcome.output, outcome.result, meta)
     if args.svg and not args.server:
         from service.archive.svg import render_plan_svg
 

@@ -41,7 +41,7 @@ from typing import Any
 
 from distributed import Client, Event, Future, KilledWorker
 
-from service.atomic import write_bytes_atomic, write_json_atomic
+from service.atomic import job_folder, write_bytes_atomic, write_json_atomic
 from service.datadir import discard_job_files
 from service.executors.dask_job import TOPIC, cancel_event_name, job_key, run_job
 from service.executors.local import Event as TaskEvent
@@ -379,7 +379,7 @@ class DaskExecutor(Executor):
         result = out["result"]
         job_dir = Path(task.job_dir)
         try:
-            job_dir.mkdir(parents=True, exist_ok=True)
+            job_folder(job_dir)
             write_json_atomic(job_dir / PLAN_FILE, result)
             if out.get("archive") is not None:
                 write_bytes_atomic(job_dir / ARCHIVE_FILE, out["archive"])

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from schemas.convert import RequestLimits
-from service.atomic import write_json_atomic
+from service.atomic import job_folder, write_json_atomic
 from service.datadir import discard_job_files
 from service.logs import LogFormat, configure_logging, job_context
 
@@ -123,7 +123,7 @@ def run_task(
         request, problem = load_problem(request_json, config)
         output = plan(problem, progress)
         result = output_to_result(output).model_dump(mode="json")
-        job_dir.mkdir(parents=True, exist_ok=True)
+        job_folder(job_dir)
         write_json_atomic(job_dir / PLAN_FILE, result)
         seconds = time.monotonic() - started
         conn.send(("progress", job_id, attempt, "archive", 1.0))

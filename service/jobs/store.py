@@ -225,7 +225,9 @@ class JobStore:
         # deletes finished jobs, which the server never touches again.
         self._lockfile: int | None = None
         if exclusive:
-            self._lockfile = os.open(path.with_name(path.name + ".lock"), os.O_RDWR | os.O_CREAT)
+            self._lockfile = os.open(
+                path.with_name(path.name + ".lock"), os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW
+            )
             try:
                 fcntl.flock(self._lockfile, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:

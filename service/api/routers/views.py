@@ -18,7 +18,7 @@ from fastapi.responses import FileResponse, HTMLResponse
 from schemas.http import ErrorResponse
 from schemas.jobs import JobStatus
 from service.api.deps import SchedulerDep, StoreDep
-from service.atomic import write_bytes_atomic
+from service.atomic import job_folder, write_bytes_atomic
 from service.executors.worker import PLAN_FILE
 from service.jobs.store import JobRecord
 
@@ -49,7 +49,7 @@ def get_plan_svg(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> File
 
         result = json.loads(plan_path.read_text(encoding="utf-8"))
         svg = render_plan_svg(json.loads(record.request), result)
-        write_bytes_atomic(svg_path, svg.encode("utf-8"))
+        write_bytes_atomic(job_folder(svg_path.parent) / SVG_FILE, svg.encode("utf-8"))
     return FileResponse(svg_path, media_type="image/svg+xml")
 
 
