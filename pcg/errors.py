@@ -38,16 +38,21 @@ class ProblemTooLarge(PCGError):
     size : int
         Its estimated number of elements.
     limit : int
-        The limit it exceeds (a PlanOptions field).
+        The limit it exceeds.
+    budget : str
+        The PlanOptions field that holds the limit (e.g. ``"max_subcubes"``), so that a caller
+        can say how to raise it.
     """
 
-    def __init__(self, what: str, size: int, limit: int, hint: str) -> None:
+    def __init__(self, what: str, size: int, limit: int, hint: str, budget: str = "") -> None:
         super().__init__(
-            f"{what} would have {size:,} elements, over the limit of {limit:,}; {hint}"
+            f"{what} would have {size:,} elements, over the limit of {limit:,}"
+            f"{f' ({budget})' if budget else ''}; {hint}"
         )
         self.what = what
         self.size = size
         self.limit = limit
+        self.budget = budget
 
 
 class SolverFailure(PCGError):

@@ -52,6 +52,7 @@ def subcubes(boxes: Boxes, limit: int, min_width: float = 0.0) -> tuple[Boxes, n
             size,
             limit,
             "use the implicit search (arrangement 'lazy') or a smaller p",
+            budget="max_subcubes",
         )
     planes = _planes(boxes)
     lows, highs, parents, cells = [], [], [], []
@@ -116,6 +117,7 @@ def subcube_graph(
             edges,
             max_edges,
             "use the implicit search (arrangement 'lazy') or a smaller p",
+            budget="max_graph_edges",
         )
     # Only the full arrangement needs networkx; importing it costs a CLI process 0.2 s.
     import networkx as nx

@@ -69,12 +69,17 @@ class JobResult(BaseModel):
 
 
 class JobLinks(BaseModel):
+    """Where a job's resources are; ``svg`` (its plan picture) and ``view`` (the HTML page) once
+    it has succeeded, null before (and for a job that did not succeed)."""
+
     model_config = ConfigDict(extra="forbid")
 
     self: str
     plan: str
     archive: str
     cancel: str
+    svg: str | None = None
+    view: str | None = None
 
 
 class Job(BaseModel):

@@ -7,15 +7,18 @@ Two kinds (docs/contract.md has them in one table):
   the request's schema (``schemas.request``, 422 naming the exact field), and the planner's own
   input checks (``pcg.validate``) refuse the same values and the relative ones (the length scale
   against the tunnel's extent) whoever calls it.
-- Deployment limits: sizes and budgets (:class:`RequestLimits`). :data:`DEFAULT_LIMITS` holds the
-  defaults; ``pcg plan`` and ``pcg check`` apply them as they are, the service's ``PCG_*``
-  settings (``service.settings``) start from the same constants and may change them.
+- Sizes and budgets (:class:`RequestLimits`). The planner's budgets (boxes, states, sub-cubes,
+  time) and the cap on an integer ``cubes_per_cell`` are :data:`PLANNER_LIMITS`, all that
+  ``pcg plan``, ``check`` and ``margin`` apply on the user's own machine. The deployment limits
+  (walls, request body size) are the service's alone: :data:`DEFAULT_LIMITS` adds them, and the
+  ``PCG_*`` settings (``service.settings``) start from these constants and may change them.
 
 Importing this module loads neither FastAPI nor a solver.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -41,6 +44,7 @@ __all__ = [
     "MAX_WALLS",
     "MIN_LENGTH_SCALE",
     "MIN_SCALE_FRACTION",
+    "PLANNER_LIMITS",
     "TIME_BUDGET_SHARE",
     "RequestLimits",
     "body_too_large",
@@ -82,16 +86,21 @@ class RequestLimits:
     time_budget: float | None = None
 
 
-DEFAULT_LIMITS = RequestLimits(
-    max_body_bytes=MAX_BODY_BYTES,
-    max_walls=MAX_WALLS,
+PLANNER_LIMITS = RequestLimits(
     max_cubes_per_cell=MAX_CUBES_PER_CELL,
     max_subcubes=PlanOptions.max_subcubes,
     max_grid_boxes=PlanOptions.max_grid_boxes,
     max_states=PlanOptions.max_states,
     time_budget=TIME_BUDGET_SHARE * JOB_TIMEOUT,
 )
-"""What ``pcg plan`` and ``pcg check`` enforce, and the service by default."""
+"""What ``pcg plan``, ``check`` and ``margin`` enforce: the planner's budgets (``--time-budget``
+and ``--budget NAME=N`` change them) and the integer ``cubes_per_cell`` cap, no walls or body
+size limit (a long tunnel is the user's machine's business)."""
+
+DEFAULT_LIMITS = dataclasses.replace(
+    PLANNER_LIMITS, max_body_bytes=MAX_BODY_BYTES, max_walls=MAX_WALLS
+)
+"""What the service enforces with its default settings."""
 
 
 def body_too_large(max_bytes: int) -> str:

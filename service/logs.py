@@ -5,7 +5,12 @@ on every line about a job, ``job_id``; a traceback goes in ``exception``. The jo
 in this order: ``extra={"job_id": ...}`` at the call; the job being handled
 (:func:`job_context`: the scheduler's events, a worker's task, a request's response that names
 a job in ``Location``, see :class:`JobLogContext`); a job id in the message itself (lines such
-as ``job <id> succeeded`` and uvicorn's access lines for ``/v1/jobs/<id>/...``).
+as ``job <id> succeeded``); for uvicorn's access lines, the path ``/v1/jobs/<id>/...`` (a
+margin's id in ``/v1/margins/<id>`` is no job's).
+
+An access line (logger ``uvicorn.access``) in JSON also has ``method``, ``path`` (without the
+query), ``status``, ``duration_ms`` (from the request's arrival to its response's start, timed
+by :class:`JobLogContext`) and ``client`` as fields of their own.
 
 The server and its local workers log through :func:`configure_logging`; uvicorn's loggers,
 access log included, propagate to the same handler (``pcg serve`` runs uvicorn with
@@ -18,6 +23,7 @@ import json
 import logging
 import re
 import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
@@ -31,8 +37,11 @@ LogFormat = Literal["text", "json"]
 TEXT_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 _JOB_ID: ContextVar[str | None] = ContextVar("pcg_job_id", default=None)
+_DURATION_MS: ContextVar[float | None] = ContextVar("pcg_request_ms", default=None)
 _UUID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
 _JOB_LOCATION = re.compile(r"^/v1/jobs/([0-9a-f-]{36})$")
+_JOB_PATH = re.compile(r"^/v1/jobs/([0-9a-fA-F-]{36})(?:/|$)")
+ACCESS_LOGGER = "uvicorn.access"
 
 
 @contextmanager
@@ -49,13 +58,37 @@ class JobIdFilter(logging.Filter):
     """Sets ``record.job_id`` (or None) on every record; see the module docstring."""
 
     def filter(self, record: logging.LogRecord) -> bool:
+        access = access_fields(record)
+        if access is not None:
+            record.access = access
         if getattr(record, "job_id", None) is None:
             job_id = _JOB_ID.get()
-            if job_id is None:
+            if job_id is None and access is not None:
+                found = _JOB_PATH.match(str(access["path"]))
+                job_id = found.group(1).lower() if found else None
+            elif job_id is None:
                 found = _UUID.search(record.getMessage())
                 job_id = found.group(0) if found else None
             record.job_id = job_id
         return True
+
+
+def access_fields(record: logging.LogRecord) -> dict[str, object] | None:
+    """``method``, ``path``, ``status``, ``duration_ms`` and ``client`` of an access line
+    (uvicorn logs its arguments as client, method, path with query, HTTP version, status), or
+    None for any other line."""
+    args = record.args
+    if record.name != ACCESS_LOGGER or not isinstance(args, tuple) or len(args) != 5:
+        return None
+    client, method, full_path, _, status = args
+    duration = _DURATION_MS.get()
+    return {
+        "method": str(method),
+        "path": str(full_path).split("?", 1)[0],
+        "status": int(str(status)),
+        "duration_ms": None if duration is None else round(duration, 3),
+        "client": str(client),
+    }
 
 
 class JsonFormatter(logging.Formatter):
@@ -74,6 +107,7 @@ class JsonFormatter(logging.Formatter):
         job_id = getattr(record, "job_id", None)
         if job_id is not None:
             entry["job_id"] = job_id
+        entry.update(getattr(record, "access", None) or {})
         if record.exc_info:
             entry["exception"] = self.formatException(record.exc_info)
         if record.stack_info:
@@ -99,7 +133,9 @@ def configure_logging(level: str, log_format: LogFormat, text_prefix: str = "") 
 
 class JobLogContext:
     """ASGI middleware: a response whose ``Location`` names a job (``POST /v1/jobs``) makes the
-    lines logged while it is sent, uvicorn's access line among them, lines about that job."""
+    lines logged while it is sent, uvicorn's access line among them, lines about that job; and
+    the access line gets the request's duration up to its response's start (uvicorn logs it
+    as that message is sent)."""
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
@@ -108,15 +144,22 @@ class JobLogContext:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        started = time.perf_counter()
 
         async def send_with_job(message: Message) -> None:
-            if message["type"] == "http.response.start":
+            if message["type"] != "http.response.start":
+                await send(message)
+                return
+            timing = _DURATION_MS.set(1000 * (time.perf_counter() - started))
+            try:
                 headers = Headers(raw=list(message.get("headers", [])))
                 found = _JOB_LOCATION.match(headers.get("location", ""))
                 if found:
                     with job_context(found.group(1)):
                         await send(message)
-                    return
-            await send(message)
+                else:
+                    await send(message)
+            finally:
+                _DURATION_MS.reset(timing)
 
         await self.app(scope, receive, send_with_job)

@@ -1,6 +1,8 @@
-"""Every limit of schemas.limits holds in the CLI and the HTTP API alike: each over-limit request
-is refused by ``pcg plan`` (exit 2, one line on stderr naming the field) and by a real
+"""The request bounds of schemas.limits hold in the CLI and the HTTP API alike: each out-of-bounds
+request is refused by ``pcg plan`` (exit 2, one line on stderr naming the field) and by a real
 ``pcg serve`` (4xx naming the same field), and the budgets both hand the planner are the same.
+The deployment limits (walls, body size) are the service's alone: ``pcg plan`` plans what the
+service refuses for its size.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from schemas.limits import (
     MAX_FRICTION,
     MAX_ROBOT_RADIUS,
     MAX_WALLS,
+    PLANNER_LIMITS,
     body_too_large,
     plan_options,
 )
@@ -72,7 +75,6 @@ def _far_wall() -> dict[str, Any]:
 
 # (name, request document, the field both must name)
 OVER_LIMIT = [
-    ("walls", _changed(tunnel={"walls": STRAIGHT_WALLS * (MAX_WALLS // 2 + 1)}), "tunnel.walls"),
     ("cubes_per_cell", _changed(cubes_per_cell=1_000_000), "cubes_per_cell"),
     ("p_just_over", _changed(cubes_per_cell=MAX_CUBES_PER_CELL + 1), "cubes_per_cell"),
     ("coordinate", _far_wall(), "tunnel.walls[0].start[0]"),
@@ -99,9 +101,18 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
 def _cli(tmp_path: Path, document: dict[str, Any] | str, capsys: Any) -> tuple[int, str]:
     path = tmp_path / "request.json"
     path.write_text(document if isinstance(document, str) else json.dumps(document))
-    code = main(["plan", str(path), "--workers", "1"])
+    code = main(["plan", str(path), "--workers", "1", "-o", str(tmp_path / "plan.json")])
     err = capsys.readouterr().err
     return code, err
+
+
+def _with_far_walls(walls: int) -> dict[str, Any]:
+    """STRAIGHT and short walls far from it and from one another (more than the robot's span
+    2R apart) up to ``walls`` walls: over the service's limit, and as quick to plan as
+    STRAIGHT, since no wall triple of a posture involves them (benchmarks/long_tunnels.py
+    plans a real 600-wall tunnel)."""
+    far = [{"start": [1000 + 200 * k, 10], "end": [1000 + 200 * k, 0]} for k in range(walls - 2)]
+    return _changed(tunnel={"walls": STRAIGHT_WALLS + far})
 
 
 def _cli_field(err: str) -> str:
@@ -123,19 +134,38 @@ def test_cli_and_http_refuse_with_the_same_field(
     assert [item["field"] for item in resp.json()["detail"]] == [field]
 
 
-def test_a_body_over_the_limit_is_refused_by_both(
+def _straight_exchanges(tmp_path: Path, capsys: Any) -> int:
+    assert _cli(tmp_path, STRAIGHT, capsys)[0] == 0
+    return int(json.loads((tmp_path / "plan.json").read_text())["exchanges"])
+
+
+def test_a_tunnel_over_the_services_wall_limit_plans_from_the_cli(
+    server: Server, tmp_path: Path, capsys: Any
+) -> None:
+    document = _with_far_walls(MAX_WALLS + 44)
+    resp = server.client.post("/v1/jobs", json=document)
+    assert resp.status_code == 422, resp.text
+    assert [item["field"] for item in resp.json()["detail"]] == ["tunnel.walls"]
+    assert f"at most {MAX_WALLS} walls" in resp.text
+    expected = _straight_exchanges(tmp_path, capsys)
+    code, err = _cli(tmp_path, document, capsys)
+    assert code == 0, err
+    plan = json.loads((tmp_path / "plan.json").read_text())
+    assert plan["status"] == "found" and plan["exchanges"] == expected
+
+
+def test_a_body_over_the_services_limit_plans_from_the_cli(
     server: Server, tmp_path: Path, capsys: Any
 ) -> None:
     text = json.dumps(STRAIGHT) + " " * MAX_BODY_BYTES
-    code, err = _cli(tmp_path, text, capsys)
-    assert code == 2, err
-    assert _cli_field(err) == "request"
-    assert body_too_large(MAX_BODY_BYTES) in err
     resp = server.client.post(
         "/v1/jobs", content=text.encode(), headers={"Content-Type": "application/json"}
     )
     assert resp.status_code == 413, resp.text
     assert resp.json()["detail"] == body_too_large(MAX_BODY_BYTES)
+    code, err = _cli(tmp_path, text, capsys)
+    assert code == 0, err
+    assert json.loads((tmp_path / "plan.json").read_text())["status"] == "found"
 
 
 @pytest.mark.parametrize(
@@ -157,10 +187,12 @@ def test_the_cli_plans_with_the_service_budgets(monkeypatch: pytest.MonkeyPatch)
         monkeypatch.delenv(name)
     request = PlanRequest.model_validate(STRAIGHT)
     service = Settings().limits
+    assert plan_options(request, PLANNER_LIMITS, 1) == plan_options(request, service, 1)
     assert plan_options(request, DEFAULT_LIMITS, 1) == plan_options(request, service, 1)
-    assert service.max_body_bytes == DEFAULT_LIMITS.max_body_bytes
-    assert service.max_walls == DEFAULT_LIMITS.max_walls
-    assert service.max_cubes_per_cell == DEFAULT_LIMITS.max_cubes_per_cell
+    assert service.max_body_bytes == DEFAULT_LIMITS.max_body_bytes == MAX_BODY_BYTES
+    assert service.max_walls == DEFAULT_LIMITS.max_walls == MAX_WALLS
+    assert PLANNER_LIMITS.max_walls is None and PLANNER_LIMITS.max_body_bytes is None
+    assert service.max_cubes_per_cell == PLANNER_LIMITS.max_cubes_per_cell
 
 
 def test_pcg_plan_with_a_million_cubes_per_cell_exits_at_once(tmp_path: Path) -> None:
@@ -177,3 +209,35 @@ def test_pcg_plan_with_a_million_cubes_per_cell_exits_at_once(tmp_path: Path) ->
     assert done.returncode == 2, done.stderr
     assert done.stderr.startswith("invalid request: cubes_per_cell: at most 64 cubes per cell")
     assert done.stdout == ""
+
+
+def test_a_budget_the_plan_exceeds_is_named_with_the_flag_that_raises_it(
+    tmp_path: Path, capsys: Any
+) -> None:
+    """ProblemTooLarge names its budget (a PlanOptions field) and ``--budget NAME=N``; the flag
+    raises the budget back: the same request is then planned (its p finds no gait: exit 4)."""
+    path = tmp_path / "full.json"
+    path.write_text(json.dumps(_changed(arrangement="full", cubes_per_cell=3)))
+    argv = ["plan", str(path), "--workers", "1", "-o", str(tmp_path / "plan.json")]
+    assert main([*argv, "--budget", "max_subcubes=10"]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith("planner failed: problem too large: "), err
+    assert "over the limit of 10 (max_subcubes)" in err[0]
+    assert err[0].endswith("or raise the budget with --budget max_subcubes=N"), err
+    assert main([*argv, "--budget", "max_subcubes=1000000"]) == 4
+    plan = json.loads((tmp_path / "plan.json").read_text())
+    assert plan["status"] == "undecided" and plan["stats"]["subcubes"] > 10
+
+
+@pytest.mark.parametrize(
+    "flag, message",
+    [
+        ("nope=3", "budget: expected NAME=N with NAME one of max_subcubes, "),
+        ("max_states=0", "budget: --budget max_states must be a positive integer, got '0'"),
+        ("max_states=many", "budget: --budget max_states must be a positive integer"),
+    ],
+)
+def test_a_bad_budget_flag_exits_2_naming_it(capsys: Any, flag: str, message: str) -> None:
+    assert main(["plan", "--example", "straight", "--budget", flag]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(message), err

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -84,7 +85,8 @@ def test_cone_is_impassable_up_to_tan_10_degrees(tmp_path, capsys):
 def test_paper_threshold_is_bracketed_by_a_gait_and_a_proof(tmp_path, capsys):
     # One worker: the two ends, then one bisection (two workers would cut in three parts).
     flags = ("--range", "0.38", "0.5", "--precision", "0.06", "--levels", "2", "--workers", "1")
-    report, plans = run_margin(tmp_path, "paper", *flags)
+    plot = tmp_path / "plot.svg"
+    report, plans = run_margin(tmp_path, "paper", *flags, "--svg", str(plot))
     assert report["thresholds"] == [[0.44, 0.5]]
     (a, b) = report["thresholds"][0]
     assert b - a <= report["precision"] + 1e-9
@@ -95,6 +97,17 @@ def test_paper_threshold_is_bracketed_by_a_gait_and_a_proof(tmp_path, capsys):
     assert "not a gait-feasible posture" in by_value[0.38]["refused"]
     assert_certified_and_consistent("paper", report, plans)
     assert report["message"] == "traversable for friction >= 0.5 (proven impassable <= 0.44)"
+    # The refused probe (0.38) and the proof (0.44) have marks of their own, each in the legend.
+    drawn = plot.read_text()
+    assert _marks(drawn, "impassable") == 1 and _marks(drawn, "refused") == 1
+    texts = re.findall(r"<text[^>]*>([^<]*)</text>", drawn) or re.findall(r"<!-- (.*?) -->", drawn)
+    assert "proof of no path" in texts and "refused (start or target infeasible)" in texts, texts
+
+
+def _marks(svg: str, gid: str) -> int:
+    """How many markers the plotted line with this id draws (matplotlib: one <use> each)."""
+    found = re.search(rf'<g id="{gid}">(.*?)</g>', svg, re.S)
+    return 0 if found is None else found.group(1).count("<use ")
 
 
 @pytest.mark.parametrize(

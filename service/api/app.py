@@ -72,6 +72,8 @@ def create_app(settings: Settings | None = None, opened_store: JobStore | None =
             shutdown_timeout=settings.shutdown_timeout,
         )
         app.state.settings, app.state.store, app.state.scheduler = settings, store, scheduler
+        # Before the scheduler runs: its recovery of a previous run's attempts is counted too.
+        app.state.metrics = metrics.ServiceMetrics(store, scheduler, data_dir)
         scheduler.start()
         sweeper.start()
         where = settings.executor if settings.uses_dask else f"{settings.workers} local workers"

@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import base64
 import binascii
+import uuid
 from collections.abc import Callable
 from typing import Annotated, Protocol, TypeVar
 
-from fastapi import Header, HTTPException, Query
+from fastapi import Header, HTTPException, Path, Query
 from fastapi.exceptions import RequestValidationError
 
 from service.settings import Settings
@@ -28,6 +29,28 @@ PageLimit = Annotated[int | None, Query(ge=1, le=1000, description="Page size.")
 PageCursor = Annotated[
     str | None, Query(max_length=64, description="next_cursor of the previous page.")
 ]
+
+ResourceId = Annotated[
+    str,
+    Path(description="The job's (or margin's) id, a UUID; any other text is an unknown id: 404."),
+]
+"""A job or margin id in a path: text, not a UUID type, so that a malformed id is a 404 (no such
+job, as the contract says) rather than a 422."""
+
+
+def canonical_id(text: str) -> str | None:
+    """The stored form of an id given in a path (a UUID in any of its spellings), or None when
+    the text is no UUID, so no job or margin has it."""
+    try:
+        return str(uuid.UUID(text))
+    except ValueError:
+        return None
+
+
+def not_found(kind: str, text: str) -> HTTPException:
+    """The 404 of an unknown job or margin id (quoted at most 100 characters of it)."""
+    return HTTPException(status_code=404, detail=f"no {kind} with id {text[:100]}")
+
 
 SQLITE_MAX_INTEGER = 2**63 - 1
 

@@ -2,8 +2,11 @@
 
 Exchanges of every found gait and the proven lower bounds against the varied parameter, over
 the report's ranges shaded: traversable green, proven impassable red, undecided grey (hatched).
-Impassable probes are marked on the axis; thresholds are dashed vertical lines. Elements carry
-ids: ``range-<k>`` (shading), ``exchanges``, ``lower-bound``, ``impassable``, ``threshold-<k>``.
+Impassable probes are marked on the axis: a cross for a proof of no path, a hollow square for a
+refused probe (its start or target posture infeasible at that value: nothing was planned),
+each with its legend entry; thresholds are dashed vertical lines. Elements carry ids:
+``range-<k>`` (shading), ``exchanges``, ``lower-bound``, ``impassable`` (proven), ``refused``,
+``threshold-<k>``.
 """
 
 from __future__ import annotations
@@ -77,16 +80,30 @@ def render_margin_svg(report: dict[str, Any]) -> str:
                 gid="lower-bound",
             )
         impassable = [p for p in probes if p["status"] == "no_path"]
-        if impassable:
+        proven = [p for p in impassable if not p.get("refused")]
+        refused = [p for p in impassable if p.get("refused")]
+        if proven:
             ax.plot(
-                [p["value"] for p in impassable],
-                [0] * len(impassable),
+                [p["value"] for p in proven],
+                [0] * len(proven),
                 "x",
                 color="#d62728",
                 ms=6,
                 clip_on=False,
                 label="proof of no path",
                 gid="impassable",
+            )
+        if refused:
+            ax.plot(
+                [p["value"] for p in refused],
+                [0] * len(refused),
+                "s",
+                mfc="none",
+                mec="#8c564b",
+                ms=6,
+                clip_on=False,
+                label="refused (start or target infeasible)",
+                gid="refused",
             )
         for k, (a, b) in enumerate(report["thresholds"]):
             ax.axvline(0.5 * (a + b), color="#444444", ls=":", lw=0.9, gid=f"threshold-{k}")

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from service.cad import CadOptions
 from service.cli.common import (
+    BUDGET_HELP,
     CERTIFY_CHOICES,
     CERTIFY_HELP,
     EXIT_FOUND,
@@ -22,6 +23,7 @@ from service.cli.common import (
     UsageError,
     fail,
     load_request,
+    parse_budgets,
     parse_time_budget,
     plan_document,
     verdict,
@@ -44,6 +46,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     c.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
     c.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
     c.add_argument("--time-budget", metavar="SECONDS", help=TIME_BUDGET_HELP)
+    c.add_argument("--budget", action="append", metavar="NAME=N", help=BUDGET_HELP)
     c.add_argument(
         "--undecided-ok",
         action="store_true",
@@ -64,6 +67,7 @@ def cmd_check(args: argparse.Namespace) -> int:
     try:
         margin = parse_margin_flag(args.margin)
         time_budget = parse_time_budget(args.time_budget, bool(args.server))
+        budgets = parse_budgets(args.budget, bool(args.server))
     except UsageError as exc:
         return fail(EXIT_INVALID, str(exc))
     if margin is not None and args.server:
@@ -98,12 +102,13 @@ def cmd_check(args: argparse.Namespace) -> int:
                 [None] * many,
                 [margin] * many,
                 [time_budget] * many,
+                [budgets] * many,
             )
             cases = _report(names, outcomes, line, count=True)
     else:
         with ProgressLine(show) as line:
             planned = (
-                check_one(n, args.workers, args.certify, cad, line, margin, time_budget)
+                check_one(n, args.workers, args.certify, cad, line, margin, time_budget, budgets)
                 for n in names
             )
             cases = _report(names, planned, line)
@@ -174,17 +179,18 @@ def check_one(
     line: ProgressLine | None = None,
     margin: tuple[str, float] | None = None,
     time_budget: float | None = None,
+    budgets: dict[str, int] | None = None,
 ) -> Outcome:
     """Plan one design file for ``pcg check``; the outcome without the bulky pipeline output.
     ``cad`` says how to read a ``*.dxf`` design; ``line`` shows the planner's progress;
     ``margin`` (field, amount) adds the margin probe of a traversable design;
-    ``time_budget`` replaces the default budget's seconds (not the margin probe's)."""
+    ``time_budget`` and ``budgets`` replace the default budgets (not the margin probe's)."""
     if line is not None:
         line.relabel(name)
     try:
         document = load_request(name, None, cad)
         progress = None if line is None else line.update
-        outcome = plan_document(document, workers, certify, progress, time_budget)
+        outcome = plan_document(document, workers, certify, progress, time_budget, budgets)
     except UsageError as exc:
         return Outcome(EXIT_INVALID, error=str(exc))
     outcome.request = outcome.output = None

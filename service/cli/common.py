@@ -10,7 +10,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO, cast
 
 from pydantic import ValidationError
 
@@ -97,7 +97,6 @@ def load_request(
         raise UsageError(f"cannot read {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise UsageError(f"{path} is not UTF-8 text") from None
-    check_document_size(len(text.encode("utf-8")))
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -109,35 +108,26 @@ def load_request(
     return data
 
 
-def check_document_size(size: int) -> None:
-    """Refuse a request document over the service's body limit (schemas.limits)."""
-    from pcg.errors import InvalidRequest
-    from schemas.limits import DEFAULT_LIMITS, check_body_size
-
-    try:
-        check_body_size(size, DEFAULT_LIMITS)
-    except InvalidRequest as exc:
-        raise UsageError(f"invalid request: {exc.field}: {exc.reason}") from None
-
-
 def plan_document(
     document: dict[str, Any],
     workers: int = 0,
     certify: str | None = None,
     progress: ProgressCallback | None = None,
     time_budget: float | None = None,
+    budgets: dict[str, int] | None = None,
 ) -> Outcome:
     """Validate and plan one request document (no files written) on ``workers`` processes
     (0: one per CPU, forked only for large tunnels: service.local_fanout); ``certify``
     overrides the request's field of that name; ``progress(stage, fraction)`` is called as
-    the planner's stages run; ``time_budget`` replaces the default budget's seconds."""
-    from pcg.errors import PCGError
+    the planner's stages run; ``time_budget`` replaces the default budget's seconds and
+    ``budgets`` (``--budget NAME=N``) the planner's size budgets of those names."""
+    from pcg.errors import PCGError, ProblemTooLarge
     from service.failures import failure_message, is_invalid_request
 
     started = time.perf_counter()
     try:
         fields = document if certify is None else {**document, "certify": certify}
-        problem = planner_input(fields, workers, time_budget)
+        problem = planner_input(fields, workers, time_budget, budgets)
         # After the checks: an invalid request need not load the fork machinery (15 ms).
         from service.local_fanout import plan_locally
 
@@ -146,6 +136,8 @@ def plan_document(
         message = failure_message(exc)
         if is_invalid_request(exc):
             return Outcome(EXIT_INVALID, error=str(message))
+        if isinstance(exc, ProblemTooLarge) and exc.budget:
+            message = f"{message}; or raise the budget with --budget {exc.budget}=N"
         return Outcome(EXIT_FAILED, error=f"planner failed: {message}")
     from schemas.convert import output_to_result
 
@@ -157,16 +149,20 @@ def plan_document(
 
 
 def planner_input(
-    document: dict[str, Any], workers: int = 0, time_budget: float | None = None
+    document: dict[str, Any],
+    workers: int = 0,
+    time_budget: float | None = None,
+    budgets: dict[str, int] | None = None,
 ) -> PlanInput:
-    """The planner's input for a request document under the service's limits
-    (schemas.limits; ``time_budget`` seconds instead of the default budget), so the CLI refuses
-    what POST /v1/jobs refuses, checked as the service's precheck is, before any solver is
-    loaded. Raises ValidationError or pcg.errors.PCGError."""
-    from schemas.limits import DEFAULT_LIMITS
+    """The planner's input for a request document under the planner's limits
+    (schemas.limits.PLANNER_LIMITS: the service's budgets, none of its deployment limits such
+    as the walls; ``time_budget`` seconds instead of the default budget, ``budgets`` for the
+    PlanOptions fields of those names), checked as the service's precheck is, before any
+    solver is loaded. Raises ValidationError or pcg.errors.PCGError."""
+    from schemas.limits import PLANNER_LIMITS
     from schemas.request import PlanRequest
 
-    limits = DEFAULT_LIMITS
+    limits = PLANNER_LIMITS
     if time_budget is not None:
         limits = dataclasses.replace(limits, time_budget=time_budget)
     # A request the schema refuses is answered before numpy and the planner load (60 ms).
@@ -175,6 +171,10 @@ def planner_input(
     from schemas.convert import request_to_input
 
     problem = request_to_input(request, limits, workers)
+    if budgets:
+        problem = dataclasses.replace(
+            problem, options=dataclasses.replace(problem.options, **cast("dict[str, Any]", budgets))
+        )
     validate(problem)
     return problem
 
@@ -247,6 +247,39 @@ def parse_time_budget(text: str | None, remote: bool) -> float | None:
     except InvalidRequest as exc:
         raise UsageError(f"time_budget: --time-budget {exc.reason}") from None
     return seconds
+
+
+BUDGETS = ("max_subcubes", "max_graph_edges", "max_grid_boxes", "max_cover_boxes", "max_states")
+"""The planner's size budgets (pcg.model.PlanOptions) that ``--budget NAME=N`` sets."""
+BUDGET_HELP = (
+    f"raise (or lower) a planner budget, NAME one of {', '.join(BUDGETS)} (defaults: the "
+    "service's, see Limits in docs/contract.md); repeat for several; local only"
+)
+
+
+def parse_budgets(texts: list[str] | None, remote: bool) -> dict[str, int]:
+    """The ``--budget NAME=N`` flags as PlanOptions fields; UsageError naming ``budget`` for a
+    name that is not a budget, a count that is not a positive integer, or with ``--server``."""
+    if not texts:
+        return {}
+    if remote:
+        raise UsageError("budget: --budget is not supported with --server (its settings apply)")
+    budgets = {}
+    for text in texts:
+        name, _, count = text.partition("=")
+        name = name.strip()
+        if name not in BUDGETS:
+            raise UsageError(
+                f"budget: expected NAME=N with NAME one of {', '.join(BUDGETS)}, got {text!r}"
+            )
+        try:
+            value = int(count)
+        except ValueError:
+            value = 0
+        if value <= 0:
+            raise UsageError(f"budget: --budget {name} must be a positive integer, got {count!r}")
+        budgets[name] = value
+    return budgets
 
 
 CERTIFY_CHOICES = ("bound", "optimal", "off")

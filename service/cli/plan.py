@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from service.cli.common import (
+    BUDGET_HELP,
     CERTIFY_CHOICES,
     CERTIFY_HELP,
     EXIT_FOUND,
@@ -19,6 +20,7 @@ from service.cli.common import (
     fail,
     load_request,
     output_stream,
+    parse_budgets,
     parse_time_budget,
     plan_document,
     verdict,
@@ -45,6 +47,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
     p.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
     p.add_argument("--time-budget", metavar="SECONDS", help=TIME_BUDGET_HELP)
+    p.add_argument("--budget", action="append", metavar="NAME=N", help=BUDGET_HELP)
     p.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP)
     add_drawing_arguments(p)
     add_server_arguments(p)
@@ -54,6 +57,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 def cmd_plan(args: argparse.Namespace) -> int:
     try:
         time_budget = parse_time_budget(args.time_budget, bool(args.server))
+        budgets = parse_budgets(args.budget, bool(args.server))
         document = load_request(args.request, args.example, drawing_options(args))
     except UsageError as exc:
         return fail(EXIT_INVALID, str(exc))
@@ -68,7 +72,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
             outcome = plan_remotely(client, document, args, line.update)  # --mcap, --svg too
     else:
         with ProgressLine(progress_wanted(args.quiet), label) as line:
-            outcome = plan_document(document, args.workers, args.certify, line.update, time_budget)
+            outcome = plan_document(
+                document, args.workers, args.certify, line.update, time_budget, budgets
+            )
     if outcome.result is None:
         return fail(outcome.code, outcome.error)
     if outcome.code != EXIT_FOUND:

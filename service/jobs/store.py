@@ -133,6 +133,17 @@ class AttemptRecord:
 
 
 @dataclass(frozen=True)
+class AttemptEnded:
+    """Runs of jobs that ended in one committed transaction with one outcome (what the server's
+    counters count); ``mode`` and ``planning_seconds`` of a succeeded attempt."""
+
+    outcome: AttemptOutcome
+    count: int
+    mode: str | None = None
+    planning_seconds: float | None = None
+
+
+@dataclass(frozen=True)
 class PlanningTimes:
     """Planning seconds of the succeeded attempts of one mode, as a cumulative histogram."""
 
@@ -236,6 +247,8 @@ class JobStore:
         # One writer connection and one reader: in WAL mode readers never wait for a commit
         # (and its fsync), so status requests stay fast while workers report progress.
         self._lock = threading.Lock()
+        self._pending_ends: list[AttemptEnded] = []
+        self._attempt_listeners: list[Callable[[AttemptEnded], None]] = []
         self._db = _connect(path)
         self._db.execute("PRAGMA journal_mode=WAL")
         # NORMAL survives a killed server (the WAL is in the OS's hands); commits that accept
@@ -256,6 +269,21 @@ class JobStore:
         if self._lockfile is not None:
             os.close(self._lockfile)  # releases the flock
 
+    def on_attempt_end(self, listener: Callable[[AttemptEnded], None]) -> None:
+        """Call ``listener`` for the runs ended by each transaction of this store, once it has
+        committed (in the thread that ended them; never for a transaction rolled back)."""
+        self._attempt_listeners.append(listener)
+
+    def _ended(
+        self,
+        outcome: AttemptOutcome,
+        count: int,
+        mode: str | None = None,
+        planning_seconds: float | None = None,
+    ) -> None:
+        if count > 0:
+            self._pending_ends.append(AttemptEnded(outcome, count, mode, planning_seconds))
+
     @contextmanager
     def _tx(self, durable: bool = False) -> Iterator[sqlite3.Connection]:
         with self._lock:
@@ -271,10 +299,15 @@ class JobStore:
                     # leaves the transaction open, and every later BEGIN would fail.
                     if self._db.in_transaction:
                         self._db.execute("ROLLBACK")
+                    self._pending_ends.clear()
                     raise
             finally:
                 if durable:
                     self._db.execute("PRAGMA synchronous=NORMAL")
+            ended, self._pending_ends = self._pending_ends, []
+        for event in ended:  # committed: tell the listeners (the metrics), outside the lock
+            for listener in self._attempt_listeners:
+                listener(event)
 
     def _read(self, sql: str, args: tuple[object, ...] = ()) -> list[tuple[object, ...]]:
         with self._read_lock:
@@ -360,7 +393,10 @@ class JobStore:
                     " stage = 'canceled' WHERE id = ?",
                     (time.time(), "canceled on request", job_id),
                 )
-                _end_attempt(db, job_id, None, AttemptOutcome.canceled, "canceled on request")
+                self._ended(
+                    AttemptOutcome.canceled,
+                    _end_attempt(db, job_id, None, AttemptOutcome.canceled, "canceled on request"),
+                )
             row = db.execute(f"SELECT {_COLUMNS} FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _record(row), before
 
@@ -369,11 +405,12 @@ class JobStore:
     def recover(self) -> int:
         """Put every ``running`` job back in the queue (its server died); returns how many."""
         with self._tx() as db:
-            db.execute(
+            ended = db.execute(
                 "UPDATE attempts SET outcome = ?, finished_at = ?, error = ? WHERE outcome IS NULL"
                 " AND job_id IN (SELECT id FROM jobs WHERE status = 'running')",
                 (AttemptOutcome.requeued.value, time.time(), "the server stopped while it ran"),
             )
+            self._ended(AttemptOutcome.requeued, ended.rowcount)
             cur = db.execute(
                 "UPDATE jobs SET status = 'queued', started_at = NULL, stage = 'queued',"
                 " fraction = 0 WHERE status = 'running'"
@@ -430,7 +467,8 @@ class JobStore:
                 (time.time(), result_status, exchanges, archive_error, job_id, attempt),
             )
             if cur.rowcount == 1:
-                _end_attempt(db, job_id, attempt, AttemptOutcome.succeeded, None)
+                n = _end_attempt(db, job_id, attempt, AttemptOutcome.succeeded, None)
+                self._ended(AttemptOutcome.succeeded, n, mode, planning_seconds)
                 db.execute(
                     "UPDATE attempts SET mode = ?, planning_seconds = ? WHERE seq = (SELECT"
                     " MAX(seq) FROM attempts WHERE job_id = ? AND attempt = ?)",
@@ -456,7 +494,8 @@ class JobStore:
             )
             if cur.rowcount == 1:
                 default = AttemptOutcome.crashed if crashed else AttemptOutcome.failed
-                _end_attempt(db, job_id, attempt, outcome or default, error)
+                ended = outcome or default
+                self._ended(ended, _end_attempt(db, job_id, attempt, ended, error))
             return cur.rowcount == 1
 
     def retry(self, job_id: str, attempt: int, error: str) -> bool:
@@ -469,7 +508,8 @@ class JobStore:
                 (error, job_id, attempt),
             )
             if cur.rowcount == 1:
-                _end_attempt(db, job_id, attempt, AttemptOutcome.crashed, error)
+                n = _end_attempt(db, job_id, attempt, AttemptOutcome.crashed, error)
+                self._ended(AttemptOutcome.crashed, n)
             return cur.rowcount == 1
 
     def requeue(
@@ -483,7 +523,8 @@ class JobStore:
                 (job_id, attempt),
             )
             if cur.rowcount == 1:
-                _end_attempt(db, job_id, attempt, AttemptOutcome.requeued, reason)
+                n = _end_attempt(db, job_id, attempt, AttemptOutcome.requeued, reason)
+                self._ended(AttemptOutcome.requeued, n)
             return cur.rowcount == 1
 
     # --- attempts -------------------------------------------------------------------------
@@ -505,6 +546,7 @@ class JobStore:
                 db.execute("UPDATE attempts SET worker = ? WHERE seq = ?", (worker, seq))
                 return False
             now = time.time()
+            self._ended(AttemptOutcome.lost, 1)
             db.execute(
                 "UPDATE attempts SET outcome = ?, finished_at = ?, error = ? WHERE seq = ?",
                 (
@@ -525,7 +567,7 @@ class JobStore:
     ) -> None:
         """Close the attempt's open run, if any (e.g. when its job was ended elsewhere)."""
         with self._tx() as db:
-            _end_attempt(db, job_id, attempt, outcome, error)
+            self._ended(outcome, _end_attempt(db, job_id, attempt, outcome, error))
 
     def attempts(self, job_ids: list[str]) -> dict[str, list[AttemptRecord]]:
         """The attempts of each of ``job_ids`` (at most a page of them), oldest first."""
@@ -811,13 +853,15 @@ def _end_attempt(
     attempt: int | None,
     outcome: AttemptOutcome,
     error: str | None,
-) -> None:
-    """Close the open run of ``attempt`` (of any attempt with None) of ``job_id``."""
-    db.execute(
+) -> int:
+    """Close the open run of ``attempt`` (of any attempt with None) of ``job_id``; returns
+    how many runs it closed."""
+    cur = db.execute(
         "UPDATE attempts SET outcome = ?, finished_at = ?, error = ? WHERE job_id = ?"
         " AND outcome IS NULL AND (? IS NULL OR attempt = ?)",
         (outcome.value, time.time(), error, job_id, attempt, attempt),
     )
+    return cur.rowcount
 
 
 def _connect(path: Path) -> sqlite3.Connection:

@@ -29,8 +29,11 @@ from service.api.params import (
     IdempotencyKey,
     PageCursor,
     PageLimit,
+    ResourceId,
+    canonical_id,
     key_reused,
     list_page,
+    not_found,
     queue_full,
 )
 from service.executors.worker import ARCHIVE_FILE, PLAN_FILE
@@ -119,7 +122,7 @@ def list_jobs(
 
 
 @router.get("/{job_id}", summary="A job's state and progress", responses=_NOT_FOUND)
-def get_job(job_id: UUID, store: StoreDep) -> Job:
+def get_job(job_id: ResourceId, store: StoreDep) -> Job:
     record = _find(store, job_id)
     return job_view(record, store.attempts([record.id])[record.id])
 
@@ -130,7 +133,7 @@ def get_job(job_id: UUID, store: StoreDep) -> Job:
     response_model=None,
     responses={200: {"model": PlanResult, "description": "The plan."}, **_NOT_FOUND, **_NOT_READY},
 )
-def get_plan(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> FileResponse:
+def get_plan(job_id: ResourceId, store: StoreDep, scheduler: SchedulerDep) -> FileResponse:
     record = _find(store, job_id)
     path = scheduler.job_dir(record.id) / PLAN_FILE
     if record.status != JobStatus.succeeded or not path.is_file():
@@ -152,7 +155,7 @@ def get_plan(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> FileResp
         **_NOT_READY,
     },
 )
-def get_archive(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> FileResponse:
+def get_archive(job_id: ResourceId, store: StoreDep, scheduler: SchedulerDep) -> FileResponse:
     record = _find(store, job_id)
     path = scheduler.job_dir(record.id) / ARCHIVE_FILE
     if record.status != JobStatus.succeeded or not path.is_file():
@@ -171,10 +174,11 @@ def get_archive(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> FileR
         409: {"model": ErrorResponse, "description": "The job had already finished."},
     },
 )
-def cancel_job(job_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> Job:
-    record, before = store.cancel(str(job_id))
+def cancel_job(job_id: ResourceId, store: StoreDep, scheduler: SchedulerDep) -> Job:
+    key = canonical_id(job_id)
+    record, before = store.cancel(key) if key else (None, None)
     if record is None:
-        raise HTTPException(status_code=404, detail=f"no job with id {job_id}")
+        raise not_found("job", job_id)
     if before in (JobStatus.succeeded, JobStatus.failed):
         raise HTTPException(status_code=409, detail=f"the job has already {before.value}")
     if before == JobStatus.running:
@@ -205,7 +209,12 @@ def job_view(record: JobRecord, attempts: list[AttemptRecord] | None = None) -> 
         result=result,
         attempts=record.attempts,
         links=JobLinks(
-            self=base, plan=f"{base}/plan", archive=f"{base}/archive.mcap", cancel=f"{base}/cancel"
+            self=base,
+            plan=f"{base}/plan",
+            archive=f"{base}/archive.mcap",
+            cancel=f"{base}/cancel",
+            svg=f"{base}/plan.svg" if result is not None else None,
+            view=f"{base}/view" if result is not None else None,
         ),
         attempt_log=[_attempt_view(a) for a in attempts or []],
     )
@@ -222,10 +231,11 @@ def _attempt_view(a: AttemptRecord) -> Attempt:
     )
 
 
-def _find(store: StoreDep, job_id: UUID) -> JobRecord:
-    record = store.get(str(job_id))
+def _find(store: StoreDep, job_id: str) -> JobRecord:
+    key = canonical_id(job_id)
+    record = store.get(key) if key else None
     if record is None:
-        raise HTTPException(status_code=404, detail=f"no job with id {job_id}")
+        raise not_found("job", job_id)
     return record
 
 

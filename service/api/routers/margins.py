@@ -40,8 +40,11 @@ from service.api.params import (
     IdempotencyKey,
     PageCursor,
     PageLimit,
+    ResourceId,
+    canonical_id,
     key_reused,
     list_page,
+    not_found,
     queue_full,
 )
 from service.jobs.margins import MarginCoordinator, ProbeAnswer, probe_answer
@@ -175,7 +178,7 @@ def list_margins(
 
 
 @router.get("/{margin_id}", summary="A margin's state, probes and report", responses=_NOT_FOUND)
-def get_margin(margin_id: UUID, store: StoreDep) -> Margin:
+def get_margin(margin_id: ResourceId, store: StoreDep) -> Margin:
     return margin_view(store, _find(store, margin_id))
 
 
@@ -187,10 +190,11 @@ def get_margin(margin_id: UUID, store: StoreDep) -> Margin:
         409: {"model": ErrorResponse, "description": "The margin had already finished."},
     },
 )
-def cancel_margin(margin_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> Margin:
-    record, before = store.cancel_margin(str(margin_id))
+def cancel_margin(margin_id: ResourceId, store: StoreDep, scheduler: SchedulerDep) -> Margin:
+    key = canonical_id(margin_id)
+    record, before = store.cancel_margin(key) if key else (None, None)
     if record is None:
-        raise HTTPException(status_code=404, detail=f"no margin with id {margin_id}")
+        raise not_found("margin", margin_id)
     if before in (JobStatus.succeeded, JobStatus.failed):
         raise HTTPException(status_code=409, detail=f"the margin has already {before.value}")
     scheduler.notify()  # the workers of its running probe jobs are stopped within a tick
@@ -208,7 +212,7 @@ def cancel_margin(margin_id: UUID, store: StoreDep, scheduler: SchedulerDep) -> 
         409: {"model": ErrorResponse, "description": "The margin has not succeeded (yet)."},
     },
 )
-def get_plot(margin_id: UUID, store: StoreDep) -> Response:
+def get_plot(margin_id: ResourceId, store: StoreDep) -> Response:
     """Drawn from the stored report on every request (a small picture; no file to keep)."""
     from service.archive.margin_plot import render_margin_svg
 
@@ -293,10 +297,11 @@ def _parallel(settings: Settings, scheduler: SchedulerDep) -> int:
     return max(1, sum(1 for w in scheduler.executor.workers() if w.alive))
 
 
-def _find(store: JobStore, margin_id: UUID) -> MarginRecord:
-    record = store.get_margin(str(margin_id))
+def _find(store: JobStore, margin_id: str) -> MarginRecord:
+    key = canonical_id(margin_id)
+    record = store.get_margin(key) if key else None
     if record is None:
-        raise HTTPException(status_code=404, detail=f"no margin with id {margin_id}")
+        raise not_found("margin", margin_id)
     return record
 
 
