@@ -97,7 +97,7 @@ def test_bad_bodies_are_rejected_with_useful_messages(server_factory):
 
 
 def test_ten_thousand_walls_over_the_wall_limit(server_factory):
-    server = server_factory(workers=1)  # default limits: 1 MiB body, 256 walls
+    server = server_factory(workers=1)  # default limits: 1 MiB body, 600 walls
     good = example("straight")
     many = [{"start": [0, i], "end": [0, i + 1]} for i in range(10_000)]
     resp = server.client.post("/v1/jobs", json={**good, "tunnel": {"walls": many}})
