@@ -202,3 +202,27 @@ def test_dev_stdout_redirected_to_a_file_is_written_in_place(tmp_path: Path) -> 
     assert proc.returncode == 0, proc.stderr
     assert os.stat(out).st_ino == inode
     assert json.loads(out.read_bytes())["status"] == "found"
+
+
+def test_a_unix_socket_is_connected_to_and_given_the_document(tmp_path: Path) -> None:
+    import socket
+
+    path = tmp_path / "plan.sock"
+    received = bytearray()
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as listener:
+        listener.bind(str(path))
+        listener.listen(1)
+
+        def serve() -> None:
+            connection, _ = listener.accept()
+            with connection:
+                while chunk := connection.recv(65536):
+                    received.extend(chunk)
+
+        thread = threading.Thread(target=serve, daemon=True)
+        thread.start()
+        proc = run("plan", [path, tmp_path / "plan.mcap", tmp_path / "plan.svg"], tmp_path)
+        thread.join(30)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(bytes(received))["status"] == "found"
+    assert stat.S_ISSOCK(os.lstat(path).st_mode)

@@ -52,7 +52,8 @@ def test_submit_poll_and_fetch_plan(server_factory):
     assert "<svg" in svg.text
     page = server.client.get(f"/v1/jobs/{job['id']}/view")
     assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
-    assert job["id"] in page.text and 'src="plan.svg"' in page.text
+    # The picture is inline (a saved page is whole), not linked.
+    assert job["id"] in page.text and "<svg" in page.text and 'src="plan.svg"' not in page.text
 
     listed = server.client.get("/v1/jobs").json()
     assert [j["id"] for j in listed["jobs"]] == [job["id"]]
