@@ -241,3 +241,12 @@ def test_a_bad_budget_flag_exits_2_naming_it(capsys: Any, flag: str, message: st
     assert main(["plan", "--example", "straight", "--budget", flag]) == 2
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and err[0].startswith(message), err
+
+
+def test_check_names_the_budget_flag_in_its_error_line(tmp_path: Path, capsys: Any) -> None:
+    path = tmp_path / "full.json"
+    path.write_text(json.dumps(_changed(arrangement="full", cubes_per_cell=3)))
+    assert main(["check", str(path), "--workers", "1", "--budget", "max_subcubes=10"]) == 1
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 1 and out[0].startswith(f"ERROR {path}: planner failed: problem too large")
+    assert out[0].endswith("or raise the budget with --budget max_subcubes=N"), out
