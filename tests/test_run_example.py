@@ -31,7 +31,6 @@ def test_run_example_plans_through_the_service_and_exits_0():
     assert_valid_plan(load_example("straight"), plan)
     for name in ("straight.svg", "straight.html", "straight.mcap"):
         assert (out / name).stat().st_size > 0
-    # The saved page works as saved: every picture it loads is a file beside it.
-    sources = re.findall(r'<img[^>]*\ssrc="([^"]+)"', (out / "straight.html").read_text())
-    assert sources == ["straight.svg"]
-    assert all((out / src).is_file() for src in sources)
+    # The saved page works as saved: it embeds its picture and loads nothing.
+    page = (out / "straight.html").read_text()
+    assert "<svg" in page and not re.findall(r'\s(?:src|href)="(?!#)[^"]+"', page)
