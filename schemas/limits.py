@@ -60,7 +60,7 @@ MAX_WALLS = 600
 """Most walls in ``tunnel.walls`` a service accepts by default (``PCG_MAX_WALLS``; the command
 line has no wall limit): what a job plans inside its timeout with the default budgets
 (``benchmarks/long_tunnels.py --as-job``: the generated 600-wall tunnel in 122 s on a loaded
-2-core machine, 1.3 GB; at 800 walls the box budgets leave the answer undecided)."""
+2-core machine, 1.3 GB; at 700 walls and more the box budgets leave the answer undecided)."""
 MAX_CUBES_PER_CELL = 64
 """Largest integer ``cubes_per_cell`` (the paper's p); ``"auto"`` is always allowed."""
 JOB_TIMEOUT = 600.0
