@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from service.cli.common import (
+    BUDGET_HELP,
     CERTIFY_CHOICES,
     CERTIFY_HELP,
     EXIT_FOUND,
@@ -18,7 +19,8 @@ from service.cli.common import (
     UsageError,
     fail,
     load_design,
-    output_errors,
+    output_stream,
+    parse_budgets,
     parse_time_budget,
     plan_document,
     verdict,
@@ -45,6 +47,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
     p.add_argument("--workers", type=int, default=0, help=WORKERS_HELP)
     p.add_argument("--certify", choices=CERTIFY_CHOICES, help=CERTIFY_HELP)
     p.add_argument("--time-budget", metavar="SECONDS", help=TIME_BUDGET_HELP)
+    p.add_argument("--budget", action="append", metavar="NAME=N", help=BUDGET_HELP)
     p.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP)
     add_drawing_arguments(p)
     add_server_arguments(p)
@@ -54,6 +57,7 @@ def add_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None
 def cmd_plan(args: argparse.Namespace) -> int:
     try:
         time_budget = parse_time_budget(args.time_budget, bool(args.server))
+        budgets = parse_budgets(args.budget, bool(args.server))
         document, reading = load_design(args.request, args.example, drawing_options(args))
     except UsageError as exc:
         return fail(EXIT_INVALID, str(exc))
@@ -68,7 +72,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
             outcome = plan_remotely(client, document, args, line.update)  # --mcap, --svg too
     else:
         with ProgressLine(progress_wanted(args.quiet), label) as line:
-            outcome = plan_document(document, args.workers, args.certify, line.update, time_budget)
+            outcome = plan_document(
+                document, args.workers, args.certify, line.update, time_budget, budgets
+            )
     if outcome.result is None:
         return fail(outcome.code, outcome.error)
     if outcome.code != EXIT_FOUND:
@@ -82,13 +88,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(text + "\n")
     if args.mcap and not args.server:
-        from service.archive.writer import write_archive
+        from service.archive.writer import write_archive_to
 
         meta = {"written_by": "pcg plan", "planning_seconds": f"{outcome.seconds:.3f}"}
         if reading is not None:  # how the drawing was read: units, chord error, walls
             meta["cad_reading"] = "\n".join(reading.summary())
-        with output_errors("--mcap", args.mcap):
-            write_archive(Path(args.mcap), document, outcome.output, outcome.result, meta)
+        with output_stream("--mcap", args.mcap) as stream:
+            write_archive_to(stream, document, outcome.output, outcome.result, meta)
     if args.svg and not args.server:
         from service.archive.svg import render_plan_svg
 
