@@ -447,11 +447,12 @@ def _search_level(
         placeable[:, a] = boxes.liftable[:, a] & wide[cell[a]]
         tol = 1e-9 * (1 + abs(target[a]))
         holds = (grid.lower - tol <= target[a]) & (target[a] <= grid.upper + tol)
+        holds &= grid.wall == ends.target_walls[a]  # a foot on a vertex: on the target's wall
         inside.append(holds[cell[a]])
     for a in range(3):
         goal_ok[:, a] = boxes.liftable[:, a] & inside[(a + 1) % 3] & inside[(a + 2) % 3]
         goal_ok[:, a] &= bool(ends.target_liftable[a])
-        if abs(ends.start[a] - target[a]) <= 1e-9 * (1 + abs(target[a])):
+        if ends.unmoved_at_target[a]:
             goal_ok[:, a] &= cell[a] != point[a]  # "moving" a limb onto its own foothold
     del inside, cell
     search = search_fibres(boxes, start_box, goal_ok, placeable, check)

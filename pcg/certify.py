@@ -54,7 +54,7 @@ DEPTH = np.int32  # box numbers and moves (a level has far fewer than 2**31 boxe
 @dataclass(frozen=True)
 class CoverProblem:
     """What the outer cover bounds: the tunnel, friction, robot radius, start footholds (3,)
-    with their 0-based walls, and the target (3,)."""
+    with their 0-based walls, and the target (3,) with its walls."""
 
     tunnel: Tunnel
     mu: float
@@ -62,6 +62,7 @@ class CoverProblem:
     start: np.ndarray
     start_walls: np.ndarray
     target: np.ndarray
+    target_walls: np.ndarray
 
     @classmethod
     def of(cls, tunnel: Tunnel, ends: Endpoints, problem: PlanInput) -> CoverProblem:
@@ -73,6 +74,7 @@ class CoverProblem:
             ends.start,
             np.asarray(ends.start_walls),
             ends.target,
+            np.asarray(ends.target_walls),
         )
 
 
@@ -155,11 +157,13 @@ class CoverOutcome:
 
 
 def search_both_ways(
-    boxes: CoverBoxes, cells: CoverCells, target: np.ndarray
+    boxes: CoverBoxes, cells: CoverCells, target: np.ndarray, target_walls: np.ndarray
 ) -> tuple[int | None, np.ndarray, np.ndarray]:
     """Fewest moves from S to T in the cover (None if none) and every box's moves from S and
     to T (-1: none). Backwards, a limb may also be put back on its point cell (forwards it
-    never is): that only shortens the distances to T, so pruning by them stays sound."""
+    never is): that only shortens the distances to T, so pruning by them stays sound. T's
+    footholds are in the cells on its walls (``target_walls``, 0-based) that hold them: a
+    gait ends with each foot on its target wall, so its last boxes are among those."""
     m = boxes.index.shape[0]
     none = np.full(m, -1, dtype=DEPTH)
     # Column by column: reductions along the rows of (M, 3) arrays are several times slower.
@@ -173,6 +177,7 @@ def search_both_ways(
     holds = (cells.lower[:, None] - tol <= target[None]) & (
         target[None] <= cells.upper[:, None] + tol
     )
+    holds &= cells.wall[:, None] == np.asarray(target_walls)[None]
     inside = [holds[:, a][cell[a]] for a in range(3)]
     # Members first in each fibre: the boxes whose cell of the moved limb is regular.
     tables = fibre_tables(boxes.index, boxes.liftable, cells.regular[boxes.index])
@@ -269,7 +274,7 @@ def build_level(
         coarse_regular = int(previous.counts.sum())
         grid = refined_boxes(tunnel, mu, radius, cells, previous.grid.index[keep], coarse_regular)
         previous.grid = previous.cells = previous.from_start = previous.to_target = None
-    bound, from_start, to_target = search_both_ways(grid, cells, target)
+    bound, from_start, to_target = search_both_ways(grid, cells, target, problem.target_walls)
     if previous is not None and exchanges is not None and (bound is None or bound > exchanges):
         bound = exchanges  # no gait shorter than the known one passes the kept boxes
     # Only a proof needs its region's boxes; a connected level keeps just the walls.

@@ -6,10 +6,24 @@ import numpy as np
 
 
 def diagnose(
-    tunnel, boxes, box_walls, reached, start, target, problem, stats, proof=None, undecided=None
+    tunnel,
+    boxes,
+    box_walls,
+    reached,
+    start,
+    target,
+    problem,
+    stats,
+    proof=None,
+    undecided=None,
+    start_walls=None,
+    target_walls=None,
 ) -> dict:
     """The no-gait diagnosis; with a ``proof`` (pcg.model.Proof) it reports the proof's
-    reachable region, with ``undecided`` (pcg.model.Undecided) its reason."""
+    reachable region, with ``undecided`` (pcg.model.Undecided) its reason. ``start_walls`` /
+    ``target_walls`` (0-based) are the postures' walls (default: ``tunnel.wall_of``)."""
+    start_walls = tunnel.wall_of(start) if start_walls is None else np.asarray(start_walls)
+    target_walls = tunnel.wall_of(target) if target_walls is None else np.asarray(target_walls)
     reached = np.asarray(reached, dtype=int)
     if proof is not None:  # the proof's region is what a gait could reach at all
         touched = {w - 1 for w in proof.reached_walls}
@@ -17,9 +31,9 @@ def diagnose(
         touched = set(np.unique(np.asarray(box_walls)[reached]).tolist())
     else:
         touched = set()
-    touched |= set(tunnel.wall_of(start).tolist())
+    touched |= set(start_walls.tolist())
     never = [w + 1 for w in range(tunnel.n_walls) if w not in touched]
-    target_walls = sorted(set(tunnel.wall_of(target).tolist()))
+    target_walls = sorted(set(target_walls.tolist()))
     if reached.size:
         centres = 0.5 * (boxes.lower[reached] + boxes.upper[reached])
         gap = np.abs(centres - target[None]).max(axis=1)

@@ -4,7 +4,9 @@ A limb keeps its foothold until it moves. While it stays, the search only ever c
 down, so the interval of the last state before it moves again is valid for its whole stay: that
 is its segment. A limb not yet moved keeps the start foothold (a point segment), and a limb
 whose last move is behind it is placed exactly at its target foothold (a point segment, inside
-its interval by construction of the search).
+its interval by construction of the search). Every limb keeps its wall while it stays: a foot
+on a vertex shared by two walls is on the one wall its box names, and the target's feet are on
+the target's walls (the searches enter T only from boxes on them).
 """
 
 from __future__ import annotations
@@ -49,10 +51,14 @@ def realise(
                     current = (path.lower[nxt - 1, limb], path.upper[nxt - 1, limb])
             segments[i + 1, limb] = current
     walls_seq = [start_walls] + list(state_walls) + [target_walls]
-    return [
-        make_step(tunnel, segments[i], walls_seq[i], None if i == 0 else int(limbs[i - 1]))
-        for i in range(k + 2)
-    ]
+    steps = [make_step(tunnel, segments[0], walls_seq[0], None)]
+    for i in range(1, k + 2):
+        if walls_seq[i] == walls_seq[i - 1] and np.array_equal(segments[i], segments[i - 1]):
+            # A limb lifted and put back on the very foothold it left (its start, which is
+            # also its target, on the same wall): no exchange, and the step is dropped.
+            continue
+        steps.append(make_step(tunnel, segments[i], walls_seq[i], int(limbs[i - 1])))
+    return steps
 
 
 def make_step(

@@ -110,6 +110,10 @@ class PlanInput:
         The paper's p cubes per convex set, or the automatic mode (the default).
     options : PlanOptions
         Everything else.
+    start_walls, target_walls : (3,) ints or None
+        The 1-based wall (as in the contract) each limb's start / target foothold stands on;
+        each must hold that limb's s. None: the wall whose interval holds s, the later of two
+        walls meeting at a vertex (an s where two walls that do not join meet is refused).
     """
 
     walls: np.ndarray
@@ -119,6 +123,8 @@ class PlanInput:
     target: np.ndarray
     cubes_per_cell: Mode = "auto"
     options: PlanOptions = field(default_factory=PlanOptions)
+    start_walls: tuple[int, int, int] | None = None
+    target_walls: tuple[int, int, int] | None = None
 
 
 @dataclass(frozen=True)

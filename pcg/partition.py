@@ -15,6 +15,7 @@ import numpy as np
 from .errors import ProblemTooLarge
 from .model import Boxes
 from .search import BoxPath
+from .validate import Endpoints
 
 if TYPE_CHECKING:
     import networkx as nx
@@ -83,21 +84,13 @@ def subcubes(boxes: Boxes, limit: int, min_width: float = 0.0) -> tuple[Boxes, n
     return nodes, np.concatenate(cells)
 
 
-def subcube_graph(
-    nodes: Boxes,
-    grid: np.ndarray,
-    start: np.ndarray,
-    target: np.ndarray,
-    start_liftable: np.ndarray,
-    target_liftable: np.ndarray,
-    max_edges: int,
-) -> nx.MultiGraph:
+def subcube_graph(nodes: Boxes, grid: np.ndarray, ends: Endpoints, max_edges: int) -> nx.MultiGraph:
     """The paper's sub-cube graph with S and T; every edge carries the moved ``limb``.
 
     Sub-cubes are compatible along axis a when their grid indices agree on the other two axes;
     an edge needs limb a liftable in both. S (T) joins a sub-cube whose projection contains its
-    own. Edges are keyed by the limb, as two sub-cubes of overlapping cubes can be compatible
-    along several axes.
+    own, on its walls (a foothold on a vertex is on one wall). Edges are keyed by the limb, as
+    two sub-cubes of overlapping cubes can be compatible along several axes.
     """
     groups = []
     for a in range(3):
@@ -128,13 +121,13 @@ def subcube_graph(
                 graph.add_edges_from(
                     ((u, v, a) for u, v in itertools.combinations(group.tolist(), 2)), limb=a
                 )
-    differ = np.flatnonzero(np.abs(start - target) > 1e-9 * (1 + np.abs(target)))
-    if differ.size == 1 and start_liftable[differ[0]] and target_liftable[differ[0]]:
+    differ = np.flatnonzero(~ends.unmoved_at_target)
+    if differ.size == 1 and ends.start_liftable[differ[0]] and ends.target_liftable[differ[0]]:
         # One limb apart: a single exchange, with no sub-cube in between.
         graph.add_edge(S_NODE, T_NODE, int(differ[0]), limb=int(differ[0]))
-    for node, point, liftable in (
-        (S_NODE, start, start_liftable),
-        (T_NODE, target, target_liftable),
+    for node, point, walls, liftable in (
+        (S_NODE, ends.start, ends.start_walls, ends.start_liftable),
+        (T_NODE, ends.target, ends.target_walls, ends.target_liftable),
     ):
         graph.add_node(node)
         for a in np.flatnonzero(liftable).tolist():
@@ -142,23 +135,25 @@ def subcube_graph(
             inside = nodes.liftable[:, a].copy()
             for x in others:
                 inside &= (nodes.lower[:, x] <= point[x]) & (point[x] <= nodes.upper[:, x])
+                if nodes.walls is not None:
+                    inside &= nodes.walls[:, x] == walls[x]
             graph.add_edges_from(
                 ((node, int(v), int(a)) for v in np.flatnonzero(inside)), limb=int(a)
             )
     return graph
 
 
-def search_graph(
-    graph: nx.MultiGraph, nodes: Boxes, start: np.ndarray, target: np.ndarray
-) -> BoxPath | None:
+def search_graph(graph: nx.MultiGraph, nodes: Boxes, ends: Endpoints) -> BoxPath | None:
     """Breadth-first search from S to T over the sub-cube graph.
 
     The state carries the limbs not moved since S: such a limb still stands on its start
-    foothold, so T may only be entered when those limbs' start and target footholds agree.
+    foothold, so T may only be entered when those limbs' start and target footholds agree
+    (the same s on the same wall).
     """
+    start = ends.start
 
     def same(x: int) -> bool:
-        return abs(start[x] - target[x]) <= 1e-9 * (1 + abs(target[x]))
+        return bool(ends.unmoved_at_target[x])
 
     first = (S_NODE, 0b111)
     parent: dict[tuple[int, int], tuple[tuple[int, int], int]] = {first: (first, -1)}

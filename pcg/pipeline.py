@@ -105,7 +105,8 @@ def plan(
     )
     mu, radius = float(problem.friction), float(problem.robot_radius)
     start, target = ends.start, ends.target
-    if np.all(np.abs(start - target) <= 1e-9 * (radius + np.abs(target))):
+    same_walls = np.array_equal(ends.start_walls, ends.target_walls)
+    if same_walls and np.all(np.abs(start - target) <= 1e-9 * (radius + np.abs(target))):
         # Already there: the gait is the start posture alone.
         steps = [make_step(tunnel, np.stack([start, start], 1), ends.start_wall_triple, None)]
         stats.seconds["total"] = time.perf_counter() - t_start
@@ -185,6 +186,8 @@ def plan(
             stats,
             proof,
             undecided,
+            ends.start_walls,
+            ends.target_walls,
         )
     stats.cells = len({sets[i].cell.walls for i in used_sets})
     stats.convex_sets = len(used_sets)
@@ -414,22 +417,14 @@ def _plan_literal(planning: Planning, problem: PlanInput) -> GaitSearch:
         stats.subcubes = count_subcubes(cubes) if len(cubes) else 0
         if options.arrangement == "full":
             nodes, grid = subcubes(cubes, options.max_subcubes, LITERAL_MIN_WIDTH_FRACTION * radius)
-            graph_nx = subcube_graph(
-                nodes,
-                grid,
-                start,
-                target,
-                ends.start_liftable,
-                ends.target_liftable,
-                options.max_graph_edges,
-            )
+            graph_nx = subcube_graph(nodes, grid, ends, options.max_graph_edges)
             stats.subcubes = len(nodes)  # as built: without the slivers
             stats.graph_nodes = graph_nx.number_of_nodes()
             stats.graph_edges = graph_nx.number_of_edges()
     report("search", 0.0)
     with _timed(stats, "search"):
         if options.arrangement == "full":
-            path = search_graph(graph_nx, nodes, start, target)
+            path = search_graph(graph_nx, nodes, ends)
             edges = np.array([(u, v) for u, v, _ in graph_nx.edges(keys=True)], dtype=int)
             limbs = np.array([k for _, _, k in graph_nx.edges(keys=True)], dtype=int)
             graph = GraphRecord(nodes, edges.reshape(-1, 2), limbs, implicit=False)
@@ -444,6 +439,7 @@ def _plan_literal(planning: Planning, problem: PlanInput) -> GaitSearch:
                 LITERAL_MIN_WIDTH_FRACTION * radius,
                 box_walls,
                 ends.start_walls,
+                ends.target_walls,
                 max_states=options.max_states,
             )
             path = found.path

@@ -211,12 +211,16 @@ def search_boxes(
     min_width: float,
     box_walls: np.ndarray,
     start_walls: np.ndarray,
+    target_walls: np.ndarray,
     max_states: int = 2_000_000,
     tol: float = 1e-9,
 ) -> SearchResult:
     """Breadth-first search from posture ``start`` to ``target`` through ``boxes``.
 
     start_liftable / target_liftable (3,) bool: which limbs may be lifted at S / placed into T.
+    start_walls / target_walls (3,) int: the 0-based walls of S's and T's footholds; a limb
+    left standing is on its state's wall, which must be T's (the same s on another wall, at a
+    vertex, is another foothold).
     """
     n = len(boxes)
     blo, bhi, lift = boxes.lower, boxes.upper, boxes.liftable
@@ -244,7 +248,7 @@ def search_boxes(
     depth = 0
     reached = np.zeros(n, bool)
     t_tol = tol * (1 + np.abs(target))
-    same_foothold = np.abs(start - target) <= t_tol
+    same_foothold = (np.abs(start - target) <= t_tol) & (start_walls == target_walls)
 
     def result(
         depth: int, last: int | None = None, final_limb: int = -1, truncated: bool = False
@@ -274,10 +278,13 @@ def search_boxes(
         # Can T be entered from a frontier half-state? (Not by "moving" a limb that still stands
         # on a start foothold equal to its target: that is no exchange at all.)
         ok = target_liftable[f_lift] & ~(fpt[f_state, f_lift] & same_foothold[f_lift])
+        # The walls the limbs stand on: S's in S, the cube's once one was placed into.
+        walls = box_walls[fbox] if fbox[0] >= 0 else start_walls[None]
         for x in range(3):
             inside = (flo[f_state, x] - t_tol[x] <= target[x]) & (
                 target[x] <= fhi[f_state, x] + t_tol[x]
             )
+            inside &= walls[f_state, x] == target_walls[x]
             ok &= inside | (f_lift == x)
         hit = np.flatnonzero(ok)
         if hit.size:

@@ -59,10 +59,23 @@ class Tunnel:
 
     def wall_of(self, s: np.ndarray) -> np.ndarray:
         """0-based wall index of each s (a point shared by two walls goes to the later wall,
-        except at the very end of the last one)."""
+        except at the very end of the last one): the contract's default for a start or target
+        foothold that names no wall."""
         s = np.asarray(s, dtype=float)
         idx = np.searchsorted(self.offset, s, side="right") - 1
         return np.clip(idx, 0, self.n_walls - 1)
+
+    def walls_holding(self, s: float, slack: float) -> list[int]:
+        """The 0-based walls whose interval [l_i, l_i + length_i] holds s to within ``slack``:
+        one wall, or two consecutive ones when s is (next to) the end of one and the start of
+        the next."""
+        lo, hi = self.offset - slack, self.offset + self.length + slack
+        return np.flatnonzero((lo <= s) & (s <= hi)).tolist()
+
+    def gap_after(self, wall: int) -> float:
+        """Distance from the end of ``wall`` (0-based) to the start of the next wall: 0 where
+        they join at a vertex."""
+        return float(np.hypot(*(self.start[wall + 1] - self.end[wall])))
 
     def point(self, s: np.ndarray, wall: np.ndarray | None = None) -> np.ndarray:
         """Planar point(s) of s; ``wall`` picks the wall where s lies on a shared endpoint."""

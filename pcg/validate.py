@@ -42,6 +42,9 @@ from .model import PlanInput
 from .tunnel import Tunnel, WallTriple, build_tunnel, wall_triple
 
 RANGE_SLACK = 1e-9  # footholds this far (times the length scale) outside [0, L] are clipped
+JOIN_FRACTION = 1e-6
+"""Walls whose end and start are closer than this (times the length scale) join at a vertex:
+the checker's tolerance for points (tests/plan_checker.py), below which two points are one."""
 
 
 def _positive(value: float, field: str, largest: float) -> float:
@@ -112,6 +115,13 @@ class Endpoints:
     target_liftable: np.ndarray
 
     @property
+    def unmoved_at_target(self) -> np.ndarray:
+        """(3,) bool: the limbs whose start foothold is their target foothold, the same s on
+        the same wall (a limb left there needs no exchange)."""
+        same_s = np.abs(self.start - self.target) <= 1e-9 * (1 + np.abs(self.target))
+        return same_s & (self.start_walls == self.target_walls)
+
+    @property
     def start_wall_triple(self) -> WallTriple:
         return wall_triple(self.start_walls)
 
@@ -160,11 +170,70 @@ def _endpoint(
                 f"foothold s = {s:g} is outside the walls' range [0, {total:g}]",
             )
     posture = np.clip(posture, 0.0, total)
-    walls = wall_triple(tunnel.wall_of(posture))
+    named = getattr(problem, f"{name}_walls")
+    if named is None:
+        walls = wall_triple(tunnel.wall_of(posture))
+        for limb, s in enumerate(posture):
+            _refuse_two_points(tunnel, name, limb, float(s), slack, JOIN_FRACTION * radius)
+    else:
+        walls = _named_walls(tunnel, name, posture, named, slack)
+        for limb, wall in enumerate(walls):
+            lo = tunnel.offset[wall]
+            posture[limb] = np.clip(posture[limb], lo, lo + tunnel.length[wall])
     liftable = _check_posture(
         tunnel, name, posture, walls, problem.friction, radius, float(problem.robot_radius)
     )
     return posture, np.array(walls), liftable
+
+
+def _refuse_two_points(
+    tunnel: Tunnel, name: str, limb: int, s: float, slack: float, join: float
+) -> None:
+    """Refuse an s at the end of one wall and the start of the next when those walls do not
+    join: it names two different points, and no wall was named to choose one."""
+    holding = tunnel.walls_holding(s, slack)
+    if len(holding) < 2:
+        return
+    before = holding[0]
+    gap = tunnel.gap_after(before)
+    if gap <= join:
+        return
+    end, begin = tunnel.end[before], tunnel.start[before + 1]
+    raise InvalidRequest(
+        f"{name}[{limb}]",
+        f"s = {s:g} is both the end of wall {before + 1} ({end[0]:g}, {end[1]:g}) and the start "
+        f"of wall {before + 2} ({begin[0]:g}, {begin[1]:g}), walls {gap:g} apart: name the wall "
+        f"in {name}_walls",
+    )
+
+
+def _named_walls(
+    tunnel: Tunnel, name: str, posture: np.ndarray, named: tuple[int, ...], slack: float
+) -> WallTriple:
+    """The 0-based walls of ``{name}_walls`` (1-based), each checked to hold its limb's s."""
+    field = f"{name}_walls"
+    if len(named) != 3:
+        raise InvalidRequest(field, "must hold exactly 3 wall numbers (of limbs 1, 2, 3)")
+    walls = []
+    for limb, number in enumerate(named):
+        where = f"{field}[{limb}]"
+        if isinstance(number, bool) or not isinstance(number, (int, np.integer)):
+            raise InvalidRequest(where, f"must be a wall number, got {number!r}")
+        if not 1 <= number <= tunnel.n_walls:
+            raise InvalidRequest(
+                where, f"wall {number} does not exist: the walls are 1..{tunnel.n_walls}"
+            )
+        wall = int(number) - 1
+        lo, hi = tunnel.offset[wall], tunnel.offset[wall] + tunnel.length[wall]
+        s = float(posture[limb])
+        if not (lo - slack <= s <= hi + slack):
+            raise InvalidRequest(
+                where,
+                f"wall {number} covers s in [{lo:g}, {hi:g}], which does not hold "
+                f"{name}[{limb}] = {s:g}",
+            )
+        walls.append(wall)
+    return wall_triple(walls)
 
 
 def _check_posture(

@@ -43,6 +43,8 @@ def request_to_input(
         target=np.array(req.target, dtype=float),
         cubes_per_cell=req.cubes_per_cell,
         options=options,
+        start_walls=req.start_walls,
+        target_walls=req.target_walls,
     )
 
 

@@ -34,6 +34,12 @@ Point = tuple[Coordinate, Coordinate]
 Posture = tuple[Finite, Finite, Finite]
 """A 3-limb posture ``[s1, s2, s3]``: the arc-length coordinate of each limb's foothold."""
 
+WallNumber = Annotated[int, Field(strict=True, ge=1)]
+"""A 1-based wall number (walls are numbered from 1 in the order listed)."""
+
+PostureWalls = tuple[WallNumber, WallNumber, WallNumber]
+"""The wall of each limb's foothold ``[w1, w2, w3]`` (1-based)."""
+
 CubesPerCell = Annotated[int, Field(strict=True, gt=0)] | Literal["auto"]
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False)
@@ -90,6 +96,17 @@ class PlanRequest(BaseModel):
     )
     start: Posture = Field(description="Start posture [s1, s2, s3] (arc length of each limb).")
     target: Posture = Field(description="Target posture [s1, s2, s3].")
+    start_walls: PostureWalls | None = Field(
+        default=None,
+        description="Extension: the wall (1-based) each start foothold stands on, for an s at "
+        "a vertex shared by two walls; each must hold its limb's s. Default: the later of the "
+        "two walls (an s where two walls that do not join meet must name one).",
+    )
+    target_walls: PostureWalls | None = Field(
+        default=None,
+        description="Extension: the wall (1-based) each target foothold must be reached on, as "
+        "start_walls for the target.",
+    )
     cubes_per_cell: CubesPerCell = Field(
         default="auto",
         description='Maximal cubes per convex set (the paper\'s p), or "auto" to let the planner '

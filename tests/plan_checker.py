@@ -13,6 +13,11 @@ geometry coarser; any three points of the tunnel fit in a disc of radius D / 2):
 - reach: enclosing radius <= R (1 + 1e-9);
 - footholds vs start/target and points vs x(footholds): 1e-6 h;
 - containment (footholds in segments, segments in walls) and "identical"/"point" segments: 1e-9 h.
+
+A foothold is an s on a wall (docs/contract.md, "Footholds on a vertex"): the first step's walls
+must be the start's (``start_walls``, or by default the wall whose interval holds s, the later
+of two walls meeting at a vertex) and the last step's the target's, and a foot that keeps its s
+but changes its wall has moved.
 """
 
 from __future__ import annotations
@@ -102,6 +107,16 @@ def _wall_of0(g: WallGeometry, s) -> np.ndarray:
 def wall_of(request, s) -> np.ndarray:
     """1-based wall of each s (...,) by the endpoint convention."""
     return _wall_of0(wall_geometry(request), s) + 1
+
+
+def posture_walls(request: dict, name: str) -> np.ndarray:
+    """1-based walls (3,) of the request's ``name`` posture ("start" or "target"): its
+    ``start_walls`` / ``target_walls`` when given, else the endpoint convention (an s shared by
+    two walls is on the later one)."""
+    named = request.get(f"{name}_walls")
+    if named is not None:
+        return np.asarray(named, dtype=int)
+    return wall_of(request, np.asarray(request[name], dtype=float))
 
 
 def _walls0(g: WallGeometry, s, walls) -> np.ndarray:
@@ -340,6 +355,15 @@ def check_plan(request: dict, plan: dict, min_segment: float = 0.0) -> list[str]
         v.append(f"last step footholds {F[-1].tolist()} != request target {target.tolist()}")
     if M[0] != -1:
         v.append(f"step 0: moved_limb must be null, got {M[0] + 1}")
+    # A foothold is an s on a wall: at a vertex shared by two walls, the same s on the other
+    # wall is another foothold (braced by another friction cone).
+    for k, name in ((0, "start"), (K - 1, "target")):
+        expected = posture_walls(request, name) - 1
+        for a in np.flatnonzero(W[k] != expected).tolist():
+            v.append(
+                f"step {k}: limb {a + 1} is on wall {W[k, a] + 1}, but its {name} foothold is "
+                f"on wall {expected[a] + 1}"
+            )
 
     for k in range(K):
         v += _check_step_geometry(g, k, F[k], P[k], W[k], S[k])
@@ -436,6 +460,7 @@ __all__ = [
     "WallGeometry",
     "wall_geometry",
     "wall_of",
+    "posture_walls",
     "points_of",
     "pair_in_equilibrium",
     "enclosing_radius",

@@ -6,7 +6,9 @@ least two pairs in strict equilibrium), plus the start and the target. Moving li
 at X'), X' is reachable and X' is the target or gait-feasible. Breadth-first search from the start.
 
 Grid: on each wall, evenly spaced points at spacing <= ``spacing`` including both endpoints, nudged
-inward by 1e-6 * length so each point lies on exactly one wall; on axis a also start[a], target[a].
+inward by 1e-6 * length so each point lies on exactly one wall; on axis a also start[a], target[a]
+on their walls (``start_walls`` / ``target_walls``, else the endpoint convention): a grid point is
+an s on a wall, so a foot on a vertex is on one wall and moves to be on the other.
 
 Efficiency: only wall triples whose walls are pairwise within 2R are visited; inside a triple the
 2-D pair tables (equilibrium and distance <= 2R) are combined by broadcasting, and reach is
@@ -35,6 +37,7 @@ from plan_checker import (  # tests/ is on sys.path (pytest's pythonpath)
     _reach0,
     _wall_of0,
     enclosing_radius,
+    posture_walls,
     wall_geometry,
 )
 
@@ -59,9 +62,11 @@ class ReferenceResult:
     seconds: float
 
 
-def _axis_grids(g: WallGeometry, start, target, spacing: float):
-    """Per limb axis: sorted grid values (m_a,) and their 0-based walls (m_a,)."""
-    base = []
+def _axis_grids(g: WallGeometry, start, target, spacing: float, w_start=None, w_target=None):
+    """Per limb axis: grid values (m_a,) sorted by (value, wall) and their 0-based walls
+    (m_a,). start[a] and target[a] are on their walls w_start[a], w_target[a] (default: the
+    endpoint convention); on a vertex the same value may appear once per wall."""
+    base, base_walls = [], []
     for i in range(g.n):
         length = float(g.lengths[i])
         if length <= 0:
@@ -69,9 +74,20 @@ def _axis_grids(g: WallGeometry, start, target, spacing: float):
         eps = 1e-6 * length
         m = max(2, math.ceil((length - 2 * eps) / spacing) + 1)
         base.append(np.linspace(g.offsets[i] + eps, g.offsets[i] + length - eps, m))
-    base = np.concatenate(base)
-    grids = [np.unique(np.concatenate([base, [start[a], target[a]]])) for a in range(3)]
-    return grids, [_wall_of0(g, gr) for gr in grids]
+        base_walls.append(np.full(m, i))
+    w_start = _wall_of0(g, start) if w_start is None else np.asarray(w_start)
+    w_target = _wall_of0(g, target) if w_target is None else np.asarray(w_target)
+    grids, gwalls = [], []
+    for a in range(3):
+        values = np.concatenate(base + [[start[a], target[a]]])
+        walls = np.concatenate(base_walls + [[w_start[a], w_target[a]]]).astype(np.int64)
+        order = np.lexsort((walls, values))
+        values, walls = values[order], walls[order]
+        fresh = np.ones(values.size, bool)
+        fresh[1:] = (values[1:] != values[:-1]) | (walls[1:] != walls[:-1])
+        grids.append(values[fresh])
+        gwalls.append(walls[fresh])
+    return grids, gwalls
 
 
 def _segment_distance(p0, p1, q0, q1) -> float:
@@ -194,12 +210,13 @@ def _search(request: dict, spacing: float) -> ReferenceResult:
     g = wall_geometry(request)
     start = np.asarray(request["start"], dtype=float)
     target = np.asarray(request["target"], dtype=float)
-    w_start, w_target = _wall_of0(g, start), _wall_of0(g, target)
-    if np.array_equal(start, target):
+    w_start = posture_walls(request, "start") - 1
+    w_target = posture_walls(request, "target") - 1
+    if np.array_equal(start, target) and np.array_equal(w_start, w_target):
         return ReferenceResult(
             0, start[None].copy(), w_start[None] + 1, 1, time.perf_counter() - t0
         )
-    grids, gwalls = _axis_grids(g, start, target, spacing)
+    grids, gwalls = _axis_grids(g, start, target, spacing, w_start, w_target)
     sizes = [gr.size for gr in grids]
 
     near = np.zeros((g.n, g.n), dtype=bool)
@@ -223,7 +240,9 @@ def _search(request: dict, spacing: float) -> ReferenceResult:
 
     def locate(posture, w0, require_reach: bool):
         nonlocal states, flags, keys
-        ix = np.array([np.searchsorted(grids[a], posture[a]) for a in range(3)])
+        ix = np.array(
+            [np.flatnonzero((grids[a] == posture[a]) & (gwalls[a] == w0[a]))[0] for a in range(3)]
+        )
         key = (ix[0] * sizes[1] + ix[1]) * sizes[2] + ix[2]
         hit = np.nonzero(keys == key)[0]
         if hit.size:
@@ -285,7 +304,7 @@ def path_to_plan(request: dict, path, walls=None) -> dict:
     for k in range(f.shape[0]):
         moved = None
         if k:
-            diff = np.nonzero(f[k] != f[k - 1])[0]
+            diff = np.nonzero((f[k] != f[k - 1]) | (w0[k] != w0[k - 1]))[0]
             moved = int(diff[0]) + 1 if diff.size else None
         steps.append(
             {

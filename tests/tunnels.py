@@ -12,10 +12,12 @@ the corridors); nothing runs the planner.
 from __future__ import annotations
 
 import copy
+import itertools
 import json
 from pathlib import Path
 
 import numpy as np
+from plan_checker import is_gait_feasible, wall_of
 
 from pcg.examples.generate import corridor_walls, find_posture
 
@@ -134,3 +136,92 @@ def cone_walls() -> list[dict]:
 
 def narrow_walls() -> list[dict]:
     return corridor_walls(np.array(NARROW_CENTRE, float), np.array(NARROW_WIDTHS, float))
+
+
+# ------------------------------------------------------------ footholds on a vertex (issue 27)
+
+
+def joined_vertices(walls: list[dict]) -> list[tuple[int, float, bool]]:
+    """The vertices where wall i ends and wall i + 1 starts at the same point: (i, s, concave),
+    0-based i, s = the end of wall i. ``concave``: the free space's angle there is below 180
+    degrees (the walls turn left, as a room's inside corner), else the corner is convex."""
+    out = []
+    offset = 0.0
+    for i in range(len(walls) - 1):
+        a0, a1 = np.asarray(walls[i]["start"], float), np.asarray(walls[i]["end"], float)
+        offset += float(np.hypot(*(a1 - a0)))
+        b0, b1 = np.asarray(walls[i + 1]["start"], float), np.asarray(walls[i + 1]["end"], float)
+        if np.array_equal(a1, b0):
+            u, v = a1 - a0, b1 - b0
+            out.append((i, offset, bool(u[0] * v[1] - u[1] * v[0] > 0)))
+    return out
+
+
+def vertex_corridor(seed: int, mu: float = MU, radius: float = R) -> dict | None:
+    """A random corridor (1 or 2 turns of 20-40 degrees either way) whose start puts one limb
+    and whose target puts two limbs exactly on joined wall vertices (the s where one wall ends
+    and the next starts), or None when no such postures exist.
+
+    Every posture is gait-feasible (by the independent checker) whichever of its two walls
+    each vertex foot is taken on, so the request stays valid with ``start_walls`` /
+    ``target_walls`` naming either. The request carries ``_vertex_limbs``: {"start": [[limb,
+    wall_before, wall_after]...], "target": [...]}, 0-based limbs and 1-based walls (drop it
+    before planning: ``without_vertex_info``)."""
+    rng = np.random.default_rng(seed)
+    k = int(rng.integers(2, 4))
+    lengths = rng.uniform(80, 130, size=k)
+    turns = rng.uniform(20, 40, size=k - 1) * rng.choice([-1, 1], size=k - 1)
+    widths = rng.uniform(66, 90, size=k + 1)
+    walls = corridor_walls(winding_centre(lengths, turns), widths)
+    req = request(walls, [0, 0, 0], [0, 0, 0], mu=mu, radius=radius)
+    vertices = joined_vertices(walls)
+    # The first turn's vertices for the start, the last turn's for the target: a right wall's
+    # vertex i (i < k - 1) and the left wall's vertex across from it (k + (k - 2 - i)).
+    right = [v for v in vertices if v[0] < k - 1]
+    left = [v for v in vertices if v[0] >= k][::-1]
+    grid = np.arange(0.5, sum(np.hypot(*np.subtract(w["end"], w["start"])) for w in walls), 2.0)
+    info: dict[str, list[list[int]]] = {}
+    for name, on in (
+        ("start", [right[0]] if seed % 2 else [left[0]]),
+        ("target", [right[-1], left[-1]]),
+    ):
+        limbs = [int(x) for x in rng.permutation(3)[: len(on)]]
+        free = [x for x in range(3) if x not in limbs]
+        cand = np.zeros((grid.size ** len(free), 3))
+        mesh = np.meshgrid(*([grid] * len(free)), indexing="ij")
+        for x, m in zip(free, mesh, strict=True):
+            cand[:, x] = m.ravel()
+        for limb, (_, s, _) in zip(limbs, on, strict=True):
+            cand[:, limb] = s
+        default = np.asarray(wall_of(req, cand))
+        ok = np.ones(cand.shape[0], bool)
+        for choice in itertools.product((False, True), repeat=len(on)):
+            walls_1 = default.copy()
+            for limb, (i, _, _), after in zip(limbs, on, choice, strict=True):
+                walls_1[:, limb] = i + 2 if after else i + 1
+            ok &= is_gait_feasible(req, cand, walls_1)
+        if not ok.any():
+            return None
+        pick = cand[rng.choice(np.flatnonzero(ok))]
+        req[name] = [float(x) for x in pick]
+        info[name] = [[limb, i + 1, i + 2] for limb, (i, _, _) in zip(limbs, on, strict=True)]
+    req["_vertex_limbs"] = info
+    return req
+
+
+def vertex_walls(req: dict, on_earlier: bool) -> dict[str, list[int]]:
+    """``start_walls`` and ``target_walls`` of a ``vertex_corridor`` request: every limb on
+    its default wall (the endpoint convention), the vertex feet on the earlier of their two
+    walls if ``on_earlier`` (the other wall than the default), else on the later one."""
+    out = {}
+    for name, feet in req["_vertex_limbs"].items():
+        walls = [int(w) for w in wall_of(req, np.asarray(req[name], float))]
+        for limb, before, after in feet:
+            walls[limb] = before if on_earlier else after
+        out[f"{name}_walls"] = walls
+    return out
+
+
+def without_vertex_info(req: dict, **extra) -> dict:
+    """A ``vertex_corridor`` request as the planner takes it (plus ``extra`` fields)."""
+    return {k: v for k, v in req.items() if k != "_vertex_limbs"} | extra

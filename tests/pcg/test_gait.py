@@ -91,7 +91,15 @@ def literal_path(p: int, start: tuple, target: tuple):
     lift_start = oracle.posture_pairs(req, start, start_walls + 1)[list(oracle.PAIR_EXCLUDING)]
     lift_target = oracle.posture_pairs(req, target, target_walls + 1)[list(oracle.PAIR_EXCLUDING)]
     found = search_boxes(
-        boxes, start, target, lift_start, lift_target, 1e-9 * R, boxes.walls, start_walls
+        boxes,
+        start,
+        target,
+        lift_start,
+        lift_target,
+        1e-9 * R,
+        boxes.walls,
+        start_walls,
+        target_walls,
     )
     return req, tunnel, boxes, found.path, start_walls, target_walls
 

@@ -191,7 +191,9 @@ def test_the_cover_search_gives_the_fibre_search_distances():
     problem = cover_problem(example("paper"))
     level = build_level(problem, build_level(problem, None, 19, 10**7), 19, 10**7)
     boxes, cells = level.grid, level.cells
-    bound, from_start, to_target = search_both_ways(boxes, cells, problem.target)
+    bound, from_start, to_target = search_both_ways(
+        boxes, cells, problem.target, problem.target_walls
+    )
     grid = GridBoxes(
         boxes.index,
         cells.lower[boxes.index],
