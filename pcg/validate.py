@@ -172,32 +172,33 @@ def _endpoint(
     posture = np.clip(posture, 0.0, total)
     named = getattr(problem, f"{name}_walls")
     if named is None:
-        walls = wall_triple(tunnel.wall_of(posture))
-        for limb, s in enumerate(posture):
-            _refuse_two_points(tunnel, name, limb, float(s), slack, JOIN_FRACTION * radius)
+        join = JOIN_FRACTION * radius
+        walls = wall_triple(
+            _default_wall(tunnel, name, limb, float(s), slack, join)
+            for limb, s in enumerate(posture)
+        )
     else:
         walls = _named_walls(tunnel, name, posture, named, slack)
-        for limb, wall in enumerate(walls):
-            lo = tunnel.offset[wall]
-            posture[limb] = np.clip(posture[limb], lo, lo + tunnel.length[wall])
+    for limb, wall in enumerate(walls):  # an s within the slack of its wall's ends: onto them
+        lo = tunnel.offset[wall]
+        posture[limb] = np.clip(posture[limb], lo, lo + tunnel.length[wall])
     liftable = _check_posture(
         tunnel, name, posture, walls, problem.friction, radius, float(problem.robot_radius)
     )
     return posture, np.array(walls), liftable
 
 
-def _refuse_two_points(
-    tunnel: Tunnel, name: str, limb: int, s: float, slack: float, join: float
-) -> None:
-    """Refuse an s at the end of one wall and the start of the next when those walls do not
-    join: it names two different points, and no wall was named to choose one."""
+def _default_wall(tunnel: Tunnel, name: str, limb: int, s: float, slack: float, join: float) -> int:
+    """The wall of an s no wall was named for: the one wall whose interval holds it, the later
+    of two walls that join at a vertex it is on (to within ``slack``). An s at the end of one
+    wall and the start of the next that do not join names two different points: refused."""
     holding = tunnel.walls_holding(s, slack)
     if len(holding) < 2:
-        return
+        return holding[0]
     before = holding[0]
     gap = tunnel.gap_after(before)
     if gap <= join:
-        return
+        return holding[1]
     end, begin = tunnel.end[before], tunnel.start[before + 1]
     raise InvalidRequest(
         f"{name}[{limb}]",

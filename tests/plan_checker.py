@@ -111,12 +111,18 @@ def wall_of(request, s) -> np.ndarray:
 
 def posture_walls(request: dict, name: str) -> np.ndarray:
     """1-based walls (3,) of the request's ``name`` posture ("start" or "target"): its
-    ``start_walls`` / ``target_walls`` when given, else the endpoint convention (an s shared by
-    two walls is on the later one)."""
+    ``start_walls`` / ``target_walls`` when given, else the endpoint convention, with an s
+    within 1e-9 h of the start of a wall (but s = 0) on that wall: at a vertex shared by two
+    walls, the later one."""
     named = request.get(f"{name}_walls")
     if named is not None:
         return np.asarray(named, dtype=int)
-    return wall_of(request, np.asarray(request[name], dtype=float))
+    g = wall_geometry(request)
+    s = np.asarray(request[name], dtype=float)
+    w0 = _wall_of0(g, s)
+    following = np.minimum(w0 + 1, g.n - 1)
+    at_its_start = (w0 + 1 < g.n) & (np.abs(g.offsets[following] - s) <= EXACT_TOL * g.scale)
+    return np.where(at_its_start, following, w0) + 1
 
 
 def _walls0(g: WallGeometry, s, walls) -> np.ndarray:

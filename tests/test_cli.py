@@ -83,6 +83,12 @@ def test_undecided_exits_4(tmp_path, capsys):
         ({"cubes_per_cell": 0}, "cubes_per_cell"),
         ({"start": [250, 260, 270]}, "start"),  # all on one wall: infeasible (from pcg)
         ({"target": [30, 560, 9000]}, "target[2]"),
+        # s = 300 ends wall 1 at (-40, 0) and starts wall 2 at (40, 0): two points
+        ({"start": [300, 310, 330]}, "start[0]"),
+        ({"target": [30, 300, 580]}, "target[1]"),
+        ({"start_walls": [1, 1, 2]}, "start_walls[1]"),  # s = 310 is on wall 2
+        ({"target_walls": [1, 2, 3]}, "target_walls[2]"),  # there are 2 walls
+        ({"start_walls": [0, 2, 2]}, "start_walls[0]"),
     ],
 )
 def test_invalid_request_exits_2_with_one_line(tmp_path, capsys, change, field):

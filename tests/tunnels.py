@@ -12,6 +12,7 @@ the corridors); nothing runs the planner.
 from __future__ import annotations
 
 import copy
+import functools
 import itertools
 import json
 from pathlib import Path
@@ -158,6 +159,18 @@ def joined_vertices(walls: list[dict]) -> list[tuple[int, float, bool]]:
 
 
 def vertex_corridor(seed: int, mu: float = MU, radius: float = R) -> dict | None:
+    """``_vertex_corridor`` (below), built once per seed: a fresh copy each call."""
+    text = _vertex_corridor_json(seed, mu, radius)
+    return None if text is None else json.loads(text)
+
+
+@functools.lru_cache(maxsize=32)
+def _vertex_corridor_json(seed: int, mu: float, radius: float) -> str | None:
+    req = _vertex_corridor(seed, mu, radius)
+    return None if req is None else json.dumps(req)
+
+
+def _vertex_corridor(seed: int, mu: float, radius: float) -> dict | None:
     """A random corridor (1 or 2 turns of 20-40 degrees either way) whose start puts one limb
     and whose target puts two limbs exactly on joined wall vertices (the s where one wall ends
     and the next starts), or None when no such postures exist.

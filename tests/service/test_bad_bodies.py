@@ -89,11 +89,31 @@ def test_bad_bodies_are_rejected_with_useful_messages(server_factory):
     resp = _post_raw(server, b"[1, 2, 3]")
     assert resp.status_code == 422
 
+    # s = 300 is the end of wall 1, (-40, 0), and the start of wall 2, (40, 0): two points.
+    corner = {**good, "start": [300, 310, 330]}
+    resp = server.client.post("/v1/jobs", json=corner)
+    assert resp.status_code == 422 and _fields(resp) == ["start[0]"], resp.text
+    assert "start_walls" in resp.json()["detail"][0]["msg"]
+    resp = server.client.post("/v1/jobs", json={**corner, "start_walls": [1, 1, 2]})
+    assert resp.status_code == 422 and _fields(resp) == ["start_walls[1]"], resp.text
+    assert "does not hold start[1] = 310" in resp.json()["detail"][0]["msg"]
+    resp = server.client.post("/v1/jobs", json={**corner, "start_walls": [1, 2, 3]})
+    assert resp.status_code == 422 and _fields(resp) == ["start_walls[2]"], resp.text
+    resp = server.client.post("/v1/jobs", json={**corner, "start_walls": [0, 2, 2]})
+    assert resp.status_code == 422 and _fields(resp) == ["start_walls[0]"], resp.text
+    resp = server.client.post("/v1/jobs", json={**good, "target": [30, 300, 580]})
+    assert resp.status_code == 422 and _fields(resp) == ["target[1]"], resp.text
+
     # Nothing above created a job, and the server still plans.
     assert server.client.get("/v1/jobs").json()["jobs"] == []
     job = server.submit(quick_request())
     assert server.wait(job["id"], timeout=60)["status"] == "succeeded"
     assert server.client.get("/healthz").json()["status"] == "ok"
+    # Naming the wall resolves the start: limb 1 at (-40, 0), the bottom of wall 1.
+    job = server.submit({**corner, "start_walls": [1, 2, 2]})
+    assert server.wait(job["id"], timeout=60)["status"] == "succeeded"
+    first = server.client.get(f"/v1/jobs/{job['id']}/plan").json()["steps"][0]
+    assert first["walls"] == [1, 2, 2] and first["points"][0] == [-40.0, 0.0]
 
 
 def test_ten_thousand_walls_over_the_wall_limit(server_factory):
