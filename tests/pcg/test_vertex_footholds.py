@@ -19,7 +19,7 @@ import pytest
 from plan_checker import check_plan
 from reference_planner import path_to_plan, reference_search
 from support import request_to_input
-from test_certify import RANDOM_SPACING, assert_sound, plans_of
+from test_certify import RANDOM_SPACING, assert_sound, plan_and_check, plans_of
 from tunnels import (
     STRAIGHT,
     joined_vertices,
@@ -74,6 +74,36 @@ def test_plans_with_feet_on_vertices_pass_the_checker_and_bounds_hold(seed, on_e
         if out.status == "found":
             assert out.steps[0].walls == tuple(req["start_walls"]), label
             assert out.steps[-1].walls == tuple(req["target_walls"]), label
+
+
+def scaled(req: dict, factor: float) -> dict:
+    """``req`` with every length times ``factor`` (its vertex s then meet the scaled walls'
+    vertices only to within rounding)."""
+    walls = [
+        {"start": [x * factor for x in w["start"]], "end": [x * factor for x in w["end"]]}
+        for w in req["tunnel"]["walls"]
+    ]
+    return {
+        **copy.deepcopy(req),
+        "tunnel": {"walls": walls},
+        "robot_radius": req["robot_radius"] * factor,
+        "start": [s * factor for s in req["start"]],
+        "target": [s * factor for s in req["target"]],
+    }
+
+
+@pytest.mark.parametrize("on_earlier", [False, True], ids=["later_wall", "earlier_wall"])
+@pytest.mark.parametrize("factor", [1e-3, 1e3])
+def test_vertex_feet_on_a_scaled_corridor(factor, on_earlier):
+    req = vertex_request(3, on_earlier)
+    ref = reference_search(req, RANDOM_SPACING)
+    big = scaled(req, factor)
+    gait = path_to_plan(big, ref.path * factor, ref.walls)  # the reference's gait, scaled
+    assert check_plan(big, gait) == []
+    out, result = plan_and_check(big)
+    assert out.status == "found" and result["steps"][0]["walls"] == req["start_walls"]
+    assert result["steps"][-1]["walls"] == req["target_walls"]
+    assert out.certificate.lower_bound <= ref.exchanges
 
 
 def test_the_default_wall_of_a_vertex_foot_is_the_later_one():

@@ -6,9 +6,11 @@ import json
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from pcg.model import Certificate, PlanOutput, Proof, Stats, Step, Undecided
-from schemas.convert import output_to_result
+from schemas.convert import output_to_result, request_to_input
+from schemas.request import PlanRequest
 from schemas.result import Diagnosis, PlanResult, PlanStep
 
 DIAGNOSIS = {
@@ -127,3 +129,25 @@ def test_an_output_outside_the_contract_is_refused() -> None:
     undecided = Undecided("bored", None, "?")
     with pytest.raises(ValueError, match="reason"):
         output_to_result(PlanOutput("undecided", [], _stats(), undecided=undecided))
+
+
+def test_start_and_target_walls_reach_the_planner_input() -> None:
+    base = {
+        "tunnel": {
+            "walls": [{"start": [-40, 300], "end": [-40, 0]}, {"start": [40, 0], "end": [40, 300]}]
+        },
+        "friction": 0.5,
+        "robot_radius": 60.0,
+        "start": [300, 310, 330],
+        "target": [30, 560, 580],
+    }
+    plain = request_to_input(PlanRequest.model_validate(base))
+    assert plain.start_walls is None and plain.target_walls is None
+    named = request_to_input(
+        PlanRequest.model_validate({**base, "start_walls": [1, 2, 2], "target_walls": [1, 2, 2]})
+    )
+    assert named.start_walls == (1, 2, 2) and named.target_walls == (1, 2, 2)
+    for bad in ([0, 2, 2], [1, 2], [1, 2, "2"], [1.0, 2, 2], [True, 2, 2]):
+        with pytest.raises(ValidationError) as err:
+            PlanRequest.model_validate({**base, "start_walls": bad})
+        assert err.value.errors()[0]["loc"][0] == "start_walls"
