@@ -125,16 +125,21 @@ def subcube_graph(nodes: Boxes, grid: np.ndarray, ends: Endpoints, max_edges: in
     if differ.size == 1 and ends.start_liftable[differ[0]] and ends.target_liftable[differ[0]]:
         # One limb apart: a single exchange, with no sub-cube in between.
         graph.add_edge(S_NODE, T_NODE, int(differ[0]), limb=int(differ[0]))
-    for node, point, walls, liftable in (
-        (S_NODE, ends.start, ends.start_walls, ends.start_liftable),
-        (T_NODE, ends.target, ends.target_walls, ends.target_liftable),
+    # The implicit search's tolerances (pcg.search), so that both count the same exchanges:
+    # a cube's end computed next to a foothold on a wall vertex still holds it.
+    start_tol = np.full(3, 1e-12)
+    target_tol = 1e-9 * (1 + np.abs(ends.target))
+    for node, point, walls, liftable, tol in (
+        (S_NODE, ends.start, ends.start_walls, ends.start_liftable, start_tol),
+        (T_NODE, ends.target, ends.target_walls, ends.target_liftable, target_tol),
     ):
         graph.add_node(node)
         for a in np.flatnonzero(liftable).tolist():
             others = [x for x in range(3) if x != a]
             inside = nodes.liftable[:, a].copy()
             for x in others:
-                inside &= (nodes.lower[:, x] <= point[x]) & (point[x] <= nodes.upper[:, x])
+                inside &= nodes.lower[:, x] <= point[x] + tol[x]
+                inside &= point[x] <= nodes.upper[:, x] + tol[x]
                 if nodes.walls is not None:
                     inside &= nodes.walls[:, x] == walls[x]
             graph.add_edges_from(

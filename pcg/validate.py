@@ -19,6 +19,12 @@ plans the same. What float64 cannot hold exactly enough is refused, naming the f
 - and at least MIN_LENGTH_SCALE (1e-3 of the length unit): the stages' equality tests of
   footholds (start = target, shared interval ends) use 1e-9 (1 + |s|), relative for |s| >= 1
   and absolute below, which at 1e-3 is 1e-6 of the scale, the equilibrium margin itself.
+
+Walls. A start or target foothold is an s on a wall: the wall named in ``start_walls`` /
+``target_walls``, which must hold s to within RANGE_SLACK, or by default the wall holding s, the
+later one at a vertex (within RANGE_SLACK of it). An s at the end of one wall and the start of
+the next that do not join (further apart than JOIN_FRACTION) names two points: refused unless
+a wall is named.
 """
 
 from __future__ import annotations
@@ -101,8 +107,11 @@ def _check_scale(tunnel: Tunnel, robot_radius: float) -> float:
 class Endpoints:
     """The checked start and target postures S and T.
 
-    start, target : (3,) float, s of each limb, clipped to [0, L].
-    start_walls, target_walls : (3,) int, the 0-based wall of each limb.
+    start, target : (3,) float, s of each limb, clipped to [0, L] and into its wall.
+    start_walls, target_walls : (3,) int, the 0-based wall of each limb: the one the request's
+        ``start_walls`` / ``target_walls`` names, else the wall whose interval holds s, the
+        later of two walls joined at a vertex s is on (docs/contract.md, "Footholds on a
+        vertex"). The feet are on these walls at S and must be on them at T.
     start_liftable, target_liftable : (3,) bool, the limbs that may be lifted from the posture
         (those of its limb pairs in equilibrium).
     """

@@ -158,19 +158,21 @@ def joined_vertices(walls: list[dict]) -> list[tuple[int, float, bool]]:
     return out
 
 
-def vertex_corridor(seed: int, mu: float = MU, radius: float = R) -> dict | None:
+def vertex_corridor(
+    seed: int, mu: float = MU, radius: float = R, small_bend: bool = False
+) -> dict | None:
     """``_vertex_corridor`` (below), built once per seed: a fresh copy each call."""
-    text = _vertex_corridor_json(seed, mu, radius)
+    text = _vertex_corridor_json(seed, mu, radius, small_bend)
     return None if text is None else json.loads(text)
 
 
 @functools.lru_cache(maxsize=32)
-def _vertex_corridor_json(seed: int, mu: float, radius: float) -> str | None:
-    req = _vertex_corridor(seed, mu, radius)
+def _vertex_corridor_json(seed: int, mu: float, radius: float, small_bend: bool) -> str | None:
+    req = _vertex_corridor(seed, mu, radius, small_bend)
     return None if req is None else json.dumps(req)
 
 
-def _vertex_corridor(seed: int, mu: float, radius: float) -> dict | None:
+def _vertex_corridor(seed: int, mu: float, radius: float, small_bend: bool) -> dict | None:
     """A random corridor (1 or 2 turns of 20-40 degrees either way) whose start puts one limb
     and whose target puts two limbs exactly on joined wall vertices (the s where one wall ends
     and the next starts), or None when no such postures exist.
@@ -179,13 +181,17 @@ def _vertex_corridor(seed: int, mu: float, radius: float) -> dict | None:
     each vertex foot is taken on, so the request stays valid with ``start_walls`` /
     ``target_walls`` naming either. The request carries ``_vertex_limbs``: {"start": [[limb,
     wall_before, wall_after]...], "target": [...]}, 0-based limbs and 1-based walls (drop it
-    before planning: ``without_vertex_info``)."""
+    before planning: ``without_vertex_info``). ``small_bend``: the corridor is SMALL_BEND's
+    (4 walls, small enough for the full arrangement), only the postures are random."""
     rng = np.random.default_rng(seed)
     k = int(rng.integers(2, 4))
     lengths = rng.uniform(80, 130, size=k)
     turns = rng.uniform(20, 40, size=k - 1) * rng.choice([-1, 1], size=k - 1)
     widths = rng.uniform(66, 90, size=k + 1)
-    walls = corridor_walls(winding_centre(lengths, turns), widths)
+    centre = winding_centre(lengths, turns)
+    if small_bend:
+        k, centre, widths = 2, SMALL_BEND_CENTRE, np.asarray(SMALL_BEND_WIDTHS, float)
+    walls = corridor_walls(centre, widths)
     req = request(walls, [0, 0, 0], [0, 0, 0], mu=mu, radius=radius)
     vertices = joined_vertices(walls)
     # The first turn's vertices for the start, the last turn's for the target: a right wall's

@@ -76,6 +76,18 @@ def test_plans_with_feet_on_vertices_pass_the_checker_and_bounds_hold(seed, on_e
             assert out.steps[-1].walls == tuple(req["target_walls"]), label
 
 
+@pytest.mark.parametrize("on_earlier", [False, True], ids=["later_wall", "earlier_wall"])
+def test_the_full_arrangement_counts_what_the_implicit_search_counts(on_earlier):
+    # The small bend (4 walls) with p = 1 is the full arrangement's size: its S and T joins
+    # take the feet on their walls, as the implicit search does, and count the same.
+    full = vertex_corridor(2, small_bend=True)
+    req = without_vertex_info(full, **vertex_walls(full, on_earlier))
+    modes = (("auto", ()), (1, ()), (1, (("arrangement", "full"),)))
+    assert assert_sound(req, RANDOM_SPACING, modes) is not None
+    counts = {label: out.exchanges for label, out in plans_of(req, modes)}
+    assert counts["1"] == counts["1/full"] is not None, counts
+
+
 def scaled(req: dict, factor: float) -> dict:
     """``req`` with every length times ``factor`` (its vertex s then meet the scaled walls'
     vertices only to within rounding)."""
