@@ -88,6 +88,30 @@ def test_the_full_arrangement_counts_what_the_implicit_search_counts(on_earlier)
     assert counts["1"] == counts["1/full"] is not None, counts
 
 
+@pytest.mark.parametrize(
+    ("seed", "small_bend", "modes"),
+    [
+        (6, False, (("auto", ()), (5, ()))),
+        (2, True, (("auto", ()), (5, ()), (1, (("arrangement", "full"),)))),
+    ],
+)
+def test_moving_a_vertex_foot_to_its_other_wall_is_an_exchange(seed, small_bend, modes):
+    # The target is the start with its vertex foot on the other wall: the same s, so not
+    # "already there"; lifting that foot and placing it back on the other wall is one exchange.
+    full = vertex_corridor(seed, small_bend=small_bend)
+    req = without_vertex_info(
+        full,
+        target=list(full["start"]),
+        start_walls=vertex_walls(full, False)["start_walls"],
+        target_walls=vertex_walls(full, True)["start_walls"],
+    )
+    assert req["start_walls"] != req["target_walls"]
+    assert assert_sound(req, RANDOM_SPACING, modes) == 1
+    for label, out in plans_of(req, modes):
+        assert out.status == "found" and out.exchanges == 1, label
+        assert out.certificate.lower_bound == 1 and out.certificate.optimal, label
+
+
 def scaled(req: dict, factor: float) -> dict:
     """``req`` with every length times ``factor`` (its vertex s then meet the scaled walls'
     vertices only to within rounding)."""
