@@ -6,7 +6,8 @@ Straight tunnel (80 wide): wall 1 runs (-40, 300) -> (-40, 0), so s in [0, 300] 
 |dy| < mu * 80 = 40 (mu = 0.5).
 
 Everything here is plain data built from the contract's JSON (and the packaged generators for
-the corridors); nothing runs the planner.
+the corridors; the postures with feet on wall vertices are chosen by the independent checker's
+geometry); nothing runs the planner.
 """
 
 from __future__ import annotations
