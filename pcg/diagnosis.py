@@ -19,10 +19,15 @@ def diagnose(
     stats: Stats,
     proof: Proof | None = None,
     undecided: Undecided | None = None,
+    start_walls: np.ndarray | None = None,
+    target_walls: np.ndarray | None = None,
 ) -> Diagnosis:
     """The no-gait diagnosis from the searched ``boxes`` (their 0-based walls ``box_walls``
     (M, 3)) and the indices of those ``reached``; with a ``proof`` it reports the proof's
-    reachable region, with ``undecided`` its reason."""
+    reachable region, with ``undecided`` its reason. ``start_walls`` / ``target_walls``
+    (0-based) are the postures' walls (default: ``tunnel.wall_of``)."""
+    start_walls = tunnel.wall_of(start) if start_walls is None else np.asarray(start_walls)
+    target_walls = tunnel.wall_of(target) if target_walls is None else np.asarray(target_walls)
     reached = np.asarray(reached, dtype=int)
     if proof is not None:  # the proof's region is what a gait could reach at all
         touched = {w - 1 for w in proof.reached_walls}
@@ -30,9 +35,9 @@ def diagnose(
         touched = set(np.unique(np.asarray(box_walls)[reached]).tolist())
     else:
         touched = set()
-    touched |= set(tunnel.wall_of(start).tolist())
+    touched |= set(start_walls.tolist())
     never = [w + 1 for w in range(tunnel.n_walls) if w not in touched]
-    target_walls = sorted(set(tunnel.wall_of(target).tolist()))
+    target_wall_set = sorted(set(target_walls.tolist()))
     if reached.size:
         centres = 0.5 * (boxes.lower[reached] + boxes.upper[reached])
         gap = np.abs(centres - target[None]).max(axis=1)
@@ -59,7 +64,7 @@ def diagnose(
         )
     else:
         hint = "no gait at the finest grid allowed by the minimum footpad tolerance"
-    blocked = [w + 1 for w in target_walls if w not in touched]
+    blocked = [w + 1 for w in target_wall_set if w not in touched]
     message = (
         f"reachable postures touch walls {sorted(w + 1 for w in touched)} and never walls "
         f"{never}; the closest reachable posture is {closest:.1f} from the target in "

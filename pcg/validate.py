@@ -19,6 +19,12 @@ plans the same. What float64 cannot hold exactly enough is refused, naming the f
 - and at least MIN_LENGTH_SCALE (1e-3 of the length unit): the stages' equality tests of
   footholds (start = target, shared interval ends) use 1e-9 (1 + |s|), relative for |s| >= 1
   and absolute below, which at 1e-3 is 1e-6 of the scale, the equilibrium margin itself.
+
+Walls. A start or target foothold is an s on a wall: the wall named in ``start_walls`` /
+``target_walls``, which must hold s to within RANGE_SLACK, or by default the wall holding s, the
+later one at a vertex (within RANGE_SLACK of it). An s at the end of one wall and the start of
+the next that do not join (further apart than JOIN_FRACTION) names two points: refused unless
+a wall is named.
 """
 
 from __future__ import annotations
@@ -42,6 +48,9 @@ from .model import PlanInput
 from .tunnel import Tunnel, WallTriple, build_tunnel, wall_triple
 
 RANGE_SLACK = 1e-9  # footholds this far (times the length scale) outside [0, L] are clipped
+JOIN_FRACTION = 1e-6
+"""Walls whose end and start are closer than this (times the length scale) join at a vertex:
+the checker's tolerance for points (tests/plan_checker.py), below which two points are one."""
 
 
 def _positive(value: float, field: str, largest: float) -> float:
@@ -98,8 +107,11 @@ def _check_scale(tunnel: Tunnel, robot_radius: float) -> float:
 class Endpoints:
     """The checked start and target postures S and T.
 
-    start, target : (3,) float, s of each limb, clipped to [0, L].
-    start_walls, target_walls : (3,) int, the 0-based wall of each limb.
+    start, target : (3,) float, s of each limb, clipped to [0, L] and into its wall.
+    start_walls, target_walls : (3,) int, the 0-based wall of each limb: the one the request's
+        ``start_walls`` / ``target_walls`` names, else the wall whose interval holds s, the
+        later of two walls joined at a vertex s is on (docs/contract.md, "Footholds on a
+        vertex"). The feet are on these walls at S and must be on them at T.
     start_liftable, target_liftable : (3,) bool, the limbs that may be lifted from the posture
         (those of its limb pairs in equilibrium).
     """
@@ -110,6 +122,13 @@ class Endpoints:
     target_walls: np.ndarray
     start_liftable: np.ndarray
     target_liftable: np.ndarray
+
+    @property
+    def unmoved_at_target(self) -> np.ndarray:
+        """(3,) bool: the limbs whose start foothold is their target foothold, the same s on
+        the same wall (a limb left there needs no exchange)."""
+        same_s = np.abs(self.start - self.target) <= 1e-9 * (1 + np.abs(self.target))
+        return same_s & (self.start_walls == self.target_walls)
 
     @property
     def start_wall_triple(self) -> WallTriple:
@@ -160,11 +179,71 @@ def _endpoint(
                 f"foothold s = {s:g} is outside the walls' range [0, {total:g}]",
             )
     posture = np.clip(posture, 0.0, total)
-    walls = wall_triple(tunnel.wall_of(posture))
+    named = getattr(problem, f"{name}_walls")
+    if named is None:
+        join = JOIN_FRACTION * radius
+        walls = wall_triple(
+            _default_wall(tunnel, name, limb, float(s), slack, join)
+            for limb, s in enumerate(posture)
+        )
+    else:
+        walls = _named_walls(tunnel, name, posture, named, slack)
+    for limb, wall in enumerate(walls):  # an s within the slack of its wall's ends: onto them
+        lo = tunnel.offset[wall]
+        posture[limb] = np.clip(posture[limb], lo, lo + tunnel.length[wall])
     liftable = _check_posture(
         tunnel, name, posture, walls, problem.friction, radius, float(problem.robot_radius)
     )
     return posture, np.array(walls), liftable
+
+
+def _default_wall(tunnel: Tunnel, name: str, limb: int, s: float, slack: float, join: float) -> int:
+    """The wall of an s no wall was named for: the one wall whose interval holds it, the later
+    of two walls that join at a vertex it is on (to within ``slack``). An s at the end of one
+    wall and the start of the next that do not join names two different points: refused."""
+    holding = tunnel.walls_holding(s, slack)
+    if len(holding) < 2:
+        return holding[0]
+    before = holding[0]
+    gap = tunnel.gap_after(before)
+    if gap <= join:
+        return holding[1]
+    end, begin = tunnel.end[before], tunnel.start[before + 1]
+    raise InvalidRequest(
+        f"{name}[{limb}]",
+        f"s = {s:g} is both the end of wall {before + 1} ({end[0]:g}, {end[1]:g}) and the start "
+        f"of wall {before + 2} ({begin[0]:g}, {begin[1]:g}), walls {gap:g} apart: name the wall "
+        f"in {name}_walls",
+    )
+
+
+def _named_walls(
+    tunnel: Tunnel, name: str, posture: np.ndarray, named: tuple[int, ...], slack: float
+) -> WallTriple:
+    """The 0-based walls of ``{name}_walls`` (1-based), each checked to hold its limb's s."""
+    field = f"{name}_walls"
+    if len(named) != 3:
+        raise InvalidRequest(field, "must hold exactly 3 wall numbers (of limbs 1, 2, 3)")
+    walls = []
+    for limb, number in enumerate(named):
+        where = f"{field}[{limb}]"
+        if isinstance(number, bool) or not isinstance(number, (int, np.integer)):
+            raise InvalidRequest(where, f"must be a wall number, got {number!r}")
+        if not 1 <= number <= tunnel.n_walls:
+            raise InvalidRequest(
+                where, f"wall {number} does not exist: the walls are 1..{tunnel.n_walls}"
+            )
+        wall = int(number) - 1
+        lo, hi = tunnel.offset[wall], tunnel.offset[wall] + tunnel.length[wall]
+        s = float(posture[limb])
+        if not (lo - slack <= s <= hi + slack):
+            raise InvalidRequest(
+                where,
+                f"wall {number} covers s in [{lo:g}, {hi:g}], which does not hold "
+                f"{name}[{limb}] = {s:g}",
+            )
+        walls.append(wall)
+    return wall_triple(walls)
 
 
 def _check_posture(
