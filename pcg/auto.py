@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .cells import FeasibleSet
+from .corridor import InnerGrid
 from .fibres import BOX_DTYPE, FibreSearch, fibre_path, search_fibres
 from .grid import AxisGrid, GridBoxes, axis_grids, enumerate_boxes
 from .gridclock import GridClock, LevelOutOfTime
@@ -56,6 +57,32 @@ def plan_auto(
     clock: GridClock | None = None,
     on_final_route: Callable[[int], None] | None = None,
 ) -> GaitSearch:
+    """plan_auto_run's search (see there)."""
+    return plan_auto_run(planning, problem, persist, clock, on_final_route).search()
+
+
+@dataclass
+class AutoRun:
+    """What the automatic mode planned: the levels' common data, the chosen level's attempt,
+    the requested tolerance and the stats filled in."""
+
+    levels: _Levels
+    chosen: _Attempt
+    tolerance: float
+    stats: Stats
+
+    def search(self) -> GaitSearch:
+        """The chosen level's output (its figures written to the stats)."""
+        return _gait_search(self.levels, self.chosen, self.tolerance, self.stats)
+
+
+def plan_auto_run(
+    planning: Planning,
+    problem: PlanInput,
+    persist: bool = False,
+    clock: GridClock | None = None,
+    on_final_route: Callable[[int], None] | None = None,
+) -> AutoRun:
     """Plan on refined grids. ``planning.set_cubes[i]`` holds set i's largest cube (p = 1) as
     (lower, upper) (1, 3) arrays. ``persist``: keep refining where no new cells are reached
     (the outer cover says S and T may still connect), up to the finest level and the box
@@ -109,7 +136,51 @@ def plan_auto(
     if fallback is not None and (chosen.path is None or chosen.narrowest < fallback.narrowest):
         del attempt, chosen  # the phase that lost: free its level before rebuilding
         chosen = _rebuilt(levels, fallback, stats)
-    return _gait_search(levels, chosen, tolerance, stats)
+    return AutoRun(levels, chosen, tolerance, stats)
+
+
+def corridor_attempt(
+    levels: _Levels,
+    inner: InnerGrid,
+    floor: float,
+    stats: Stats,
+    max_boxes: int,
+    check: Callable[[], None] | None = None,
+) -> tuple[_Attempt, int | None]:
+    """Plan on a corridor's inner grid (pcg.corridor) with footpad floor ``floor``: the
+    attempt (its gait widened, if the search found one) and its boxes (None: more than
+    ``max_boxes``, and no attempt's boxes). May raise LevelOutOfTime from ``check``."""
+    t0 = time.perf_counter()
+    # Enumerated up to the grid's own limit (its memory guard counts the boxes before the
+    # corridor's filter), then held to ``max_boxes``.
+    boxes = enumerate_boxes(
+        levels.tunnel,
+        [levels.sets[i] for i in levels.usable],
+        inner.grids,
+        float(levels.problem.robot_radius),
+        levels.problem.options.max_grid_boxes,
+        check,
+        within=inner,
+    )
+    stats.seconds["cubes"] += time.perf_counter() - t0
+    h = float(np.max(inner.grids[0].upper - inner.grids[0].lower))
+    if boxes is None or boxes.index.shape[0] > max_boxes:
+        return _Attempt(h=h, floor=floor), None
+    t0 = time.perf_counter()
+    search, route = levels.search(boxes, inner.grids, floor, check)
+    stats.seconds["search"] += time.perf_counter() - t0
+    attempt = _Attempt(None, 0.0, boxes, search, h, floor=floor)
+    if route is not None:
+        t0 = time.perf_counter()
+        attempt.path, attempt.narrowest = _widened(levels, boxes, inner.grids, route, floor)
+        stats.seconds["widen"] += time.perf_counter() - t0
+    return attempt, int(boxes.index.shape[0])
+
+
+def reached_boxes(attempt: _Attempt) -> np.ndarray:
+    """(K, 3) cell indices of the boxes the attempt's search reached."""
+    assert attempt.boxes is not None and attempt.search is not None
+    return attempt.boxes.index[attempt.search.depth >= 0]
 
 
 def _gait_search(levels: _Levels, chosen: _Attempt, tolerance: float, stats: Stats) -> GaitSearch:
@@ -158,6 +229,12 @@ class _Levels:
     def cell(self, scale: float, floor: float) -> float:
         radius = float(self.problem.robot_radius)
         return max(COARSEST_CELL_FRACTION * radius * scale, floor)
+
+    def needs(self, cell: float, floor: float) -> dict[int, list[tuple[float, float, float]]]:
+        """The thin sets' cell requirements of a grid of cells of at most ``cell`` (as a
+        level of that cell size asks for them)."""
+        scale = cell / (COARSEST_CELL_FRACTION * float(self.problem.robot_radius))
+        return _needs(self.sets, self.usable, self.sides, scale, floor, cell)
 
     def enumerate(
         self, scale: float, floor: float, check: Callable[[], None] | None = None

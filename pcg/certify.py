@@ -314,16 +314,18 @@ def refine_cover(
     max_boxes: int,
     first_level_max_boxes: int | None = None,
     previous: CoverOutcome | None = None,
+    new_levels: int = COVER_MAX_LEVELS,
 ) -> CoverOutcome:
     """Refine the cover until optimal (bound >= ``exchanges``), disconnected, or out of budget:
     ``max_boxes`` estimated boxes per level (level 0: ``first_level_max_boxes``, default the
-    same), ``budget_seconds`` in all. ``previous`` continues an earlier refinement (its levels
-    are kept, its budget is not)."""
+    same), ``budget_seconds`` in all, at most ``new_levels`` levels more. ``previous``
+    continues an earlier refinement (its levels are kept, its budget is not)."""
     out = previous or CoverOutcome()
     if out.proof is not None:
         return out
     spent = 0.0
-    while len(out.levels) < COVER_MAX_LEVELS:
+    last_level = min(COVER_MAX_LEVELS, len(out.levels) + new_levels)
+    while len(out.levels) < last_level:
         if exchanges is not None and out.lower_bound is not None and out.lower_bound >= exchanges:
             out.stopped = "optimal"
             return out
@@ -347,7 +349,10 @@ def refine_cover(
         ):
             out.lower_bound, out.resolution = level.lower_bound, level.resolution
     met = exchanges is not None and out.lower_bound is not None and out.lower_bound >= exchanges
-    out.stopped = "optimal" if met else "max_levels"
+    if met:
+        out.stopped = "optimal"
+    elif len(out.levels) >= COVER_MAX_LEVELS:
+        out.stopped = "max_levels"
     return out
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -70,7 +71,15 @@ def wall_edges(length: float, h: float, needs: list[tuple[float, float, float]])
     wall stays coarse.
     """
     n = max(1, int(np.ceil(length / h - 1e-9)))
-    edges = np.linspace(0.0, length, n + 1)
+    return refined_edges(np.linspace(0.0, length, n + 1), needs)
+
+
+def refined_edges(
+    edges: np.ndarray, needs: list[tuple[float, float, float]], smallest: float = 0.0
+) -> np.ndarray:
+    """Sorted cell ``edges`` with every cell halved (again) while a requirement (lo, hi, size)
+    overlapping it asks for cells of at most ``size``, and its halves are at least
+    ``smallest`` long; every edge given stays an edge."""
     if not needs:
         return edges
     need = np.array(needs, float)
@@ -78,7 +87,7 @@ def wall_edges(length: float, h: float, needs: list[tuple[float, float, float]])
         lo, hi = edges[:-1], edges[1:]
         overlap = (lo[:, None] < need[None, :, 1]) & (hi[:, None] > need[None, :, 0])
         required = np.where(overlap, need[None, :, 2], np.inf).min(axis=1)
-        split = (hi - lo) > required * (1 + 1e-9)
+        split = (hi - lo) > np.maximum(required, 2 * smallest) * (1 + 1e-9)
         if not split.any():
             break
         mids = 0.5 * (lo[split] + hi[split])
@@ -161,6 +170,20 @@ BROADCAST_MIN_ENTRIES = 4 * CHUNK
 
 def _no_check() -> None:
     """The default ``check`` of enumerate_boxes: no deadline."""
+
+
+class BoxFilter(Protocol):
+    """A restriction of an enumeration to part of c-space (pcg.corridor: the outer cover's
+    boxes a shorter gait may pass). Both tests may keep more than the part, never less."""
+
+    def cells(self, walls: tuple[int, int, int], axis: int, cells: np.ndarray) -> np.ndarray:
+        """(len(cells),) bool: which of ``axis``'s cells (indices into its AxisGrid) of a box
+        of wall triple ``walls`` may lie in the part."""
+        ...
+
+    def boxes(self, walls: tuple[int, int, int], index: np.ndarray) -> np.ndarray:
+        """(K,) bool: which boxes of wall triple ``walls`` (cell indices (K, 3)) may lie in it."""
+        ...
 
 
 PAIRS_IN_ORDER = ((0, 1), (0, 2), (1, 2))  # limbs l < m of pairs 2, 1, 0
@@ -388,10 +411,12 @@ def enumerate_boxes(
     radius: float,
     max_boxes: int,
     check: Callable[[], None] | None = None,
+    within: BoxFilter | None = None,
 ) -> GridBoxes | None:
     """All grid boxes lying in some gait-feasible set; None when more than ``max_boxes`` (or
     the sets hold more than 4 * max_boxes boxes in all). ``check()`` is called between chunks
     of the work (pcg.gridclock.GridClock.check raises there once the plan is out of time).
+    ``within``: only the boxes it keeps (and only its cells are looked at).
 
     Boxes come grouped by wall triple (in the order the sets first give it a box), each group
     in lexicographic order of its cell indices. A box is kept when it lets at least two limbs
@@ -411,6 +436,8 @@ def enumerate_boxes(
             overlap = (grids[x].upper[c] >= fset.lower[x] - 1e-9) & (
                 grids[x].lower[c] <= fset.upper[x] + 1e-9
             )
+            if within is not None:
+                overlap &= within.cells(walls, x, c)
             pos.append(np.flatnonzero(overlap))
         if any(q.size == 0 for q in pos):
             continue
@@ -430,6 +457,9 @@ def enumerate_boxes(
         if grouped is None:
             return None
         index, code, counts = grouped
+        if within is not None:
+            inside = within.boxes(walls, index)
+            index, code = index[inside], code[inside]
         total += sum(counts)
         sure += int(np.count_nonzero(CODE_KEPT[code]))
         if total > 4 * max_boxes or sure > max_boxes:

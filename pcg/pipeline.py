@@ -19,6 +19,7 @@ from .cubes import cubes_as_boxes
 from .diagnosis import diagnose
 from .fanout import ChunkResult, chunked, expand, solve_triples
 from .gait import make_step, realise
+from .gap import close_gap, gap_inner_budget
 from .gridclock import GridClock
 from .model import (
     Boxes,
@@ -262,19 +263,25 @@ def _certify(
     bounded = CoverProblem.of(tunnel, ends, problem)
 
     def cover_call(
-        exchanges: int | None, previous: CoverOutcome | None
+        exchanges: int | None, previous: CoverOutcome | None, **more: Any
     ) -> functools.partial[CoverOutcome]:
         planner_boxes = _grid_boxes_enumerated(stats)
+        # The automatic mode's gait is first bounded as "bound" bounds it: with "optimal",
+        # the levels after that are built for the shorter gaits closing the gap finds.
+        mode = options.certify
+        if problem.cubes_per_cell == "auto" and exchanges is not None and previous is None:
+            mode = "bound"
         return functools.partial(
             refine_cover,
             bounded,
             exchanges=exchanges,
             budget_seconds=max(0.0, clock.left()),  # infinite without a time budget
             max_boxes=cover_box_budget(
-                options.certify, planner_boxes, exchanges is not None, options.max_cover_boxes
+                mode, planner_boxes, exchanges is not None, options.max_cover_boxes
             ),
             first_level_max_boxes=options.max_cover_boxes,
             previous=previous,
+            **more,
         )
 
     def exchanges_of(path: BoxPath | None) -> int | None:
@@ -283,7 +290,12 @@ def _certify(
     ahead = _CoverAhead(beside) if beside is not None else None
     try:
         on_final_route = (lambda n: ahead.start(cover_call(n, None))) if ahead else None
-        found = _search(planning, problem, clock, on_final_route)
+        run: auto.AutoRun | None = None
+        if problem.cubes_per_cell == "auto":
+            run = auto.plan_auto_run(planning, problem, clock=clock, on_final_route=on_final_route)
+            found = run.search()
+        else:
+            found = _plan_literal(planning, problem)
         planning.report("certify", 0.0)
         call = cover_call(exchanges_of(found.path), None)
         early = ahead.take(call) if ahead is not None else None
@@ -305,10 +317,27 @@ def _certify(
         finer = dataclasses.replace(
             problem, options=dataclasses.replace(options, min_segment_fraction=fraction)
         )
-        del found
-        found = auto.plan_auto(planning, finer, persist=True, clock=clock)
+        del found, run
+        run = auto.plan_auto_run(planning, finer, persist=True, clock=clock)
+        found = run.search()
         stats.detail["min_segment_fraction_used"] = fraction
         cover = cover_call(exchanges_of(found.path), cover)()
+    if run is not None and found.path is not None and not cover.proof:
+        # A gait and a bound below it: refine both where a shorter gait could lie.
+        gap = close_gap(
+            run,
+            cover,
+            lambda exchanges, previous: cover_call(exchanges, previous, new_levels=1)(),
+            gap_inner_budget(
+                options.certify, _grid_boxes_enumerated(stats), options.max_grid_boxes
+            ),
+            clock,
+        )
+        cover = gap.cover
+        stats.detail["gap"] = gap.detail()
+        if gap.chosen is not run.chosen:
+            del found
+            found = dataclasses.replace(run, chosen=gap.chosen).search()
     stats.seconds["certify"] = cover.seconds
     stats.detail["cover_levels"] = cover.history()
     stats.detail["cover_stopped"] = cover.stopped
