@@ -145,11 +145,13 @@ def corridor_attempt(
     floor: float,
     stats: Stats,
     max_boxes: int,
+    shorter_than: int,
     check: Callable[[], None] | None = None,
 ) -> tuple[_Attempt, int | None]:
     """Plan on a corridor's inner grid (pcg.corridor) with footpad floor ``floor``: the
-    attempt (its gait widened, if the search found one) and its boxes (None: more than
-    ``max_boxes``, and no attempt's boxes). May raise LevelOutOfTime from ``check``."""
+    attempt (its gait widened, if the search found one of fewer than ``shorter_than``
+    exchanges) and its boxes (None: more than ``max_boxes``, and no attempt's boxes). May
+    raise LevelOutOfTime from ``check``."""
     t0 = time.perf_counter()
     # Enumerated up to the grid's own limit (its memory guard counts the boxes before the
     # corridor's filter), then held to ``max_boxes``.
@@ -170,7 +172,7 @@ def corridor_attempt(
     search, route = levels.search(boxes, inner.grids, floor, check)
     stats.seconds["search"] += time.perf_counter() - t0
     attempt = _Attempt(None, 0.0, boxes, search, h, floor=floor)
-    if route is not None:
+    if route is not None and len(route[1]) < shorter_than:
         t0 = time.perf_counter()
         attempt.path, attempt.narrowest = _widened(levels, boxes, inner.grids, route, floor)
         stats.seconds["widen"] += time.perf_counter() - t0

@@ -78,6 +78,7 @@ def close_gap(
     out = GapOutcome(best, cover, "")
     spent = 0
     previous: tuple[int, np.ndarray] | None = None  # cover level and touched cover boxes
+    last: tuple[int, float] | None = None  # the last round's boxes and corridor volume
     for _ in range(MAX_ROUNDS):
         if out.cover.lower_bound is not None and out.cover.lower_bound >= out.chosen.exchanges:
             out.stopped = "optimal"
@@ -90,27 +91,33 @@ def close_gap(
         cell = min(cell, level.resolution)
         needs = run.levels.needs(NEEDS_RATIO * cell, best.floor)
         inner = corridor.inner_grid(cell, needs, best.floor)
+        # The boxes to expect, from the last round's density of boxes in its corridor's volume
+        # (a level that would not fit is not enumerated: the budget counts boxes, not time).
+        volume = corridor.boxes * (level.resolution / cell) ** 3
+        if last is not None and last[0] * volume / last[1] > inner_box_budget - spent:
+            out.rounds.append(_round(level, corridor, cell, None, None))
+            out.stopped = "box_budget"
+            return out
         try:
             attempt, boxes = auto.corridor_attempt(
-                run.levels, inner, best.floor, run.stats, inner_box_budget - spent, clock.check
+                run.levels,
+                inner,
+                best.floor,
+                run.stats,
+                inner_box_budget - spent,
+                known,
+                clock.check,
             )
         except LevelOutOfTime:
             out.stopped = "time_budget"
             return out
         found = attempt.exchanges if attempt.path is not None else None
-        out.rounds.append(
-            {
-                "cover_cell": level.resolution,
-                "corridor_boxes": corridor.boxes,
-                "cell": attempt.h,
-                "boxes": boxes,
-                "exchanges": found,
-            }
-        )
+        out.rounds.append(_round(level, corridor, attempt.h, boxes, found))
         if boxes is None:
             out.stopped = "box_budget"
             return out
         spent += boxes
+        last = (boxes, volume)
         touched = inner.touched(auto.reached_boxes(attempt))
         if found is not None and found < known:
             known = found
@@ -129,6 +136,20 @@ def close_gap(
             out.cover = next_cover_level(known, out.cover)
     out.stopped = "max_rounds"
     return out
+
+
+def _round(
+    level: CoverLevel, corridor: Corridor, cell: float, boxes: int | None, found: int | None
+) -> dict[str, object]:
+    """One round's figures (``stats.detail.gap.rounds``); ``found``: the exchanges of the
+    corridor's gait (None: none), ``boxes`` None: over the budget."""
+    return {
+        "cover_cell": level.resolution,
+        "corridor_boxes": corridor.boxes,
+        "cell": cell,
+        "boxes": boxes,
+        "exchanges": found,
+    }
 
 
 def _new_boxes(cover: CoverOutcome, previous: tuple[int, np.ndarray], touched: np.ndarray) -> bool:

@@ -22,7 +22,7 @@ from pcg.validate import MAX_FRICTION, planning_radius, validate
 from schemas.errors import field_errors
 from schemas.request import PlanRequest
 
-PAPER_EXCHANGES = 19  # the shipped paper example's gait (README, tests/pcg/test_examples.py)
+PAPER_EXCHANGES = 19  # the paper example's gait with certify "off" (no corridor: 17 with a bound)
 
 
 def scaled(document: dict[str, Any], k: float) -> dict[str, Any]:
