@@ -29,17 +29,35 @@ from .outer import CoverCells
 
 
 @dataclass(frozen=True)
+class TripleCells:
+    """The corridor's boxes of one wall triple: the sorted cover cells each limb uses
+    (``limb0``, ``limb1``, ``limb2``) and ``table`` (their sizes) true at the corridor's
+    boxes (a dense table: a lookup per inner box, not a search among all the keys)."""
+
+    limb0: np.ndarray
+    limb1: np.ndarray
+    limb2: np.ndarray
+    table: np.ndarray
+
+    def local(self, axis: int, cover: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions of cover cells among the limb's cells, and whether they are among them."""
+        used = (self.limb0, self.limb1, self.limb2)[axis]
+        where = np.minimum(np.searchsorted(used, cover), used.size - 1)
+        return where, used[where] == cover
+
+
+@dataclass(frozen=True)
 class Corridor:
     """The corridor of one cover level for gaits of fewer than ``exchanges`` exchanges.
 
     cells : the level's cover cells; keys : sorted int64 keys (c0 * C + c1) * C + c2 of the
-    corridor's boxes (C cells); allowed : per wall triple (in limb order), per limb, the
-    sorted cover cells its corridor boxes use; boxes : how many there are; resolution : the
-    level's largest cell."""
+    corridor's boxes (C cells); allowed : per wall triple (in limb order), the sorted cover
+    cells its corridor boxes use per limb and which of their products are corridor boxes;
+    resolution : the level's largest cell."""
 
     cells: CoverCells
     keys: np.ndarray
-    allowed: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray, np.ndarray]]
+    allowed: dict[tuple[int, int, int], TripleCells]
     exchanges: int
     resolution: float
 
@@ -64,15 +82,14 @@ class Corridor:
         triple_keys += walls[:, 2]
         order = np.argsort(triple_keys, kind="stable")
         starts = np.flatnonzero(np.diff(triple_keys[order], prepend=-1))
-        allowed: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        allowed: dict[tuple[int, int, int], TripleCells] = {}
         for part in np.split(order, starts[1:]) if order.size else []:
             w = walls[part[0]]
             triple = (int(w[0]), int(w[1]), int(w[2]))
-            allowed[triple] = (
-                np.unique(index[part, 0]),
-                np.unique(index[part, 1]),
-                np.unique(index[part, 2]),
-            )
+            axes = [np.unique(index[part, a], return_inverse=True) for a in range(3)]
+            table = np.zeros(tuple(u.size for u, _ in axes), bool)
+            table[tuple(inverse.ravel() for _, inverse in axes)] = True
+            allowed[triple] = TripleCells(axes[0][0], axes[1][0], axes[2][0], table)
         return cls(cells, keys, allowed, exchanges, level.resolution)
 
     def inner_grid(
@@ -104,16 +121,29 @@ class InnerGrid:
         allowed = self.corridor.allowed.get(walls)
         if allowed is None:
             return np.zeros(len(cells), bool)
-        cover = self.cover_cells(axis, cells)
-        where = np.minimum(np.searchsorted(allowed[axis], cover), allowed[axis].size - 1)
-        return np.asarray(allowed[axis][where] == cover)
+        return allowed.local(axis, self.cover_cells(axis, cells))[1]
 
     def boxes(self, walls: tuple[int, int, int], index: np.ndarray) -> np.ndarray:
-        keys = self.corridor.keys
-        if walls not in self.corridor.allowed or not keys.size:
+        allowed = self.corridor.allowed.get(walls)
+        if allowed is None:
             return np.zeros(index.shape[0], bool)
-        where = np.minimum(np.searchsorted(keys, self._keys(index)), keys.size - 1)
-        return np.asarray(keys[where] == self._keys(index))
+        found = [allowed.local(a, self.cover_cells(a, index[:, a])) for a in range(3)]
+        inside = found[0][1] & found[1][1] & found[2][1]
+        inside[inside] = allowed.table[tuple(where[inside] for where, _ in found)]
+        return inside
+
+    def table(self, walls: tuple[int, int, int], cells: list[np.ndarray]) -> np.ndarray:
+        """(len(cells[0]), len(cells[1]), len(cells[2])) bool: which products of the limbs'
+        inner cells ``cells`` are boxes the corridor keeps."""
+        allowed = self.corridor.allowed.get(walls)
+        if allowed is None:
+            return np.zeros(tuple(len(c) for c in cells), bool)
+        found = [allowed.local(a, self.cover_cells(a, cells[a])) for a in range(3)]
+        where = [np.where(ok, at, 0) for at, ok in found]
+        inside = allowed.table[np.ix_(*where)]
+        inside &= found[0][1][:, None, None] & found[1][1][None, :, None]
+        inside &= found[2][1][None, None, :]
+        return inside
 
     def touched(self, index: np.ndarray) -> np.ndarray:
         """Sorted distinct cover-box keys of inner boxes (cell indices (K, 3))."""

@@ -19,6 +19,7 @@ cover's last level (``max_levels``).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -98,6 +99,7 @@ def close_gap(
             out.rounds.append(_round(level, corridor, cell, None, None))
             out.stopped = "box_budget"
             return out
+        t0 = time.perf_counter()
         try:
             attempt, boxes = auto.corridor_attempt(
                 run.levels,
@@ -113,6 +115,7 @@ def close_gap(
             return out
         found = attempt.exchanges if attempt.path is not None else None
         out.rounds.append(_round(level, corridor, attempt.h, boxes, found))
+        out.rounds[-1]["seconds"] = round(time.perf_counter() - t0, 4)
         if boxes is None:
             out.stopped = "box_budget"
             return out

@@ -185,6 +185,10 @@ class BoxFilter(Protocol):
         """(K,) bool: which boxes of wall triple ``walls`` (cell indices (K, 3)) may lie in it."""
         ...
 
+    def table(self, walls: tuple[int, int, int], cells: list[np.ndarray]) -> np.ndarray:
+        """The same test of every product of the limbs' ``cells`` (a dense bool table)."""
+        ...
+
 
 PAIRS_IN_ORDER = ((0, 1), (0, 2), (1, 2))  # limbs l < m of pairs 2, 1, 0
 PairKey = tuple[int, int, int, int, bytes]  # limbs l < m, their walls, the pair's rows
@@ -453,11 +457,11 @@ def enumerate_boxes(
     total = sure = 0
     for walls, members in groups.items():
         check()
-        grouped = _group_boxes(codes, by_wall, members, 4 * max_boxes - total)
+        grouped = _group_boxes(codes, by_wall, members, 4 * max_boxes - total, within)
         if grouped is None:
             return None
-        index, code, counts = grouped
-        if within is not None:
+        index, code, counts, filtered = grouped
+        if within is not None and not filtered:
             inside = within.boxes(walls, index)
             index, code = index[inside], code[inside]
         total += sum(counts)
@@ -482,12 +486,17 @@ def enumerate_boxes(
 
 
 def _group_boxes(
-    codes: _PairCodes, by_wall: list, members: list[Member], room: int
-) -> tuple[np.ndarray, np.ndarray, list[int]] | None:
+    codes: _PairCodes,
+    by_wall: list,
+    members: list[Member],
+    room: int,
+    within: BoxFilter | None = None,
+) -> tuple[np.ndarray, np.ndarray, list[int], bool] | None:
     """Cell indices (K, 3) int32 and codes (K,) of one wall triple's boxes that may let two
     limbs be lifted (CODE_KEPT: they do; CODE_EXACT: if the exact radius permits), in
-    lexicographic order, and how many boxes each set holds; None when the sets hold more than
-    ``room`` boxes (counted before any box is built).
+    lexicographic order, how many boxes each set holds, and whether ``within`` was applied
+    (on the dense table of a single set); None when the sets hold more than ``room`` boxes
+    (counted before any box is built).
 
     A box's code is the OR of its three pairs' codes: pair p's margin over a box depends only
     on the cells of its two limbs (pair_margin_values gives pair_margins' very value), and so
@@ -527,6 +536,8 @@ def _group_boxes(
             every = t01[:, :, None] | t02[:, None, :] | t12[None, :, :]
             inside = _in_set(every, members[0][1])
             inside &= CODE_MAYBE[every]
+            if within is not None:
+                inside &= within.table(cell.walls, cells)
             local = np.nonzero(inside)
             code = every[inside]
         else:
@@ -553,7 +564,8 @@ def _group_boxes(
     index = np.empty((code.size, 3), np.int32)
     for x in range(3):
         index[:, x] = cells[x][local[x]]
-    return index, code, counts
+    filtered = within is not None and len(members) == 1 and int(np.prod(shape)) <= DENSE_TABLE_LIMIT
+    return index, code, counts, filtered
 
 
 def _set_pairs(tables: tuple[np.ndarray, ...], fset: FeasibleSet) -> tuple[np.ndarray, np.ndarray]:

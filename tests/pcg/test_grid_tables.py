@@ -63,9 +63,10 @@ def levels(name: str) -> list[tuple[tuple, grid.GridBoxes | None]]:
     calls = []
     real = pcg.auto.enumerate_boxes
 
-    def record(*args):
-        boxes = real(*args)
-        calls.append((args[:5], boxes))  # without the plan's clock check
+    def record(*args, **keywords):
+        boxes = real(*args, **keywords)
+        if keywords.get("within") is None:  # a corridor's levels: tests/pcg/test_optimal.py
+            calls.append((args[:5], boxes))  # without the plan's clock check
         return boxes
 
     with pytest.MonkeyPatch.context() as patch:

@@ -10,10 +10,18 @@ the independent checker, certificate included.
 
 from __future__ import annotations
 
+import numpy as np
+import pytest
 from hypothesis import given, settings
-from test_certify import assert_claims_hold, plan_and_check, reference_gait
+from test_certify import assert_claims_hold, plan_and_check, reference_gait, request_to_input
 from test_properties import PROFILE, corridor_requests
 from tunnels import example, with_mode
+
+import pcg.pipeline
+from pcg.corridor import Corridor
+from pcg.gap import GapOutcome
+from pcg.grid import enumerate_boxes
+from pcg.pipeline import plan
 
 # Coarse reference grids that still find gaits (tests/pcg/test_certify.py's spacings).
 EXAMPLE_SPACING = {"straight": 4.0, "bend": 4.0}
@@ -72,3 +80,35 @@ def test_a_gait_closer_to_its_bound_says_why_refinement_stopped():
     assert out.certificate.optimal == (gap["stopped"] == "optimal")
     for round_ in gap["rounds"]:
         assert round_["corridor_boxes"] > 0 and round_["cell"] > 0
+
+
+def test_a_corridor_keeps_exactly_the_grid_boxes_inside_its_cover_boxes():
+    """The corridor's enumeration (its cells per set, its dense table per wall triple) keeps
+    the boxes of the same grid enumerated without it whose cover box is in the corridor:
+    no more, and none fewer (a box dropped there could be one a shorter gait needs)."""
+    captured = {}
+
+    def spy(run, cover, next_cover_level, budget, clock):
+        captured["run"], captured["cover"] = run, cover
+        return GapOutcome(run.chosen, cover, "not refined")
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(pcg.pipeline, "close_gap", spy)
+        plan(request_to_input(with_mode(example("paper"), "auto"), workers=0))
+    run, cover = captured["run"], captured["cover"]
+    corridor = Corridor.of(cover.levels[-1], run.chosen.exchanges)
+    cell = cover.levels[-1].resolution / 2
+    floor = run.chosen.floor
+    inner = corridor.inner_grid(cell, run.levels.needs(8 * cell, floor), floor)
+    sets = [run.levels.sets[i] for i in run.levels.usable]
+    radius = float(run.levels.problem.robot_radius)
+    every = enumerate_boxes(run.levels.tunnel, sets, inner.grids, radius, 10**8)
+    kept = enumerate_boxes(run.levels.tunnel, sets, inner.grids, radius, 10**8, within=inner)
+    assert every is not None and kept is not None
+    inside = np.zeros(every.index.shape[0], bool)
+    for triple in {tuple(w) for w in every.wall.tolist()}:
+        rows = np.flatnonzero((every.wall == np.array(triple)).all(axis=1))
+        inside[rows] = inner.boxes(triple, every.index[rows])
+    assert 0 < kept.index.shape[0] < every.index.shape[0]
+    want = {tuple(r) for r in every.index[inside].tolist()}
+    assert {tuple(r) for r in kept.index.tolist()} == want
