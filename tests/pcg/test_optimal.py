@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import given, settings
+from support import moved_segment_widths
 from test_certify import assert_claims_hold, plan_and_check, reference_gait, request_to_input
 from test_properties import PROFILE, corridor_requests
 from tunnels import example, with_mode
@@ -112,3 +113,20 @@ def test_a_corridor_keeps_exactly_the_grid_boxes_inside_its_cover_boxes():
     assert 0 < kept.index.shape[0] < every.index.shape[0]
     want = {tuple(r) for r in every.index[inside].tolist()}
     assert {tuple(r) for r in kept.index.tolist()} == want
+
+
+@pytest.mark.parametrize("fraction", [0.01, 0.013])
+def test_the_shorter_gait_says_whether_it_meets_the_tolerance(fraction):
+    """The returned gait's tolerance claim holds against its own segments (the result as the
+    checker reads it), whether the corridor's gait meets the tolerance (0.01 R on the paper
+    example) or no gait of the planner's does (0.013 R: its narrowest set is 0.0129 R wide):
+    the shortest gait is returned either way, and the result says which."""
+    req = {**with_mode(example("paper"), "auto"), "min_segment_fraction": fraction}
+    out, result = plan_and_check(req)
+    radius = float(req["robot_radius"])
+    detail = out.stats.detail
+    narrowest = min(moved_segment_widths(result))
+    assert out.exchanges == 17 and out.certificate is not None and out.certificate.optimal
+    assert narrowest >= detail["narrowest_segment"] * (1 - 1e-9)
+    assert detail["tolerance_met"] == (narrowest >= fraction * radius * (1 - 1e-6))
+    assert "shorter_gait_below_tolerance" not in detail["gap"]
