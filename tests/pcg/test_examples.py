@@ -22,7 +22,7 @@ SPACING = {"straight": 2.0, "paper": 3.0, "bend": 3.0}
 RATIO = 1.5
 MIN_SEGMENT_FRACTION = 0.01
 # Exchanges of the automatic mode when these were shipped: a plan may only get shorter.
-RECORDED_EXCHANGES = {"winding30": 87, "winding60": 160, "cone": 35}
+RECORDED_EXCHANGES = {"winding30": 78, "winding60": 150, "cone": 35}
 
 
 def test_the_examples_are_all_covered():
