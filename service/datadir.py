@@ -4,7 +4,8 @@ A full disk must never turn into a 500 or a job that claims success: the service
 jobs below ``min_free_bytes`` (507), recognises ENOSPC and SQLite's "database or disk is full"
 (:func:`is_disk_full`, answered 507 too), and removes what an interrupted write left behind.
 Temporary files are those of :func:`service.atomic.atomic_file`: ``.NAME.PID.THREAD.tmp``
-beside their target.
+beside their target. A :class:`SpaceReserve` beside the job store keeps room for the scheduler to
+record how running jobs end once the disk is full.
 """
 
 from __future__ import annotations
@@ -21,6 +22,9 @@ from service.jobs.store import DataDirInUse, JobStore
 
 DB_FILE = "jobs.sqlite3"
 JOBS_DIR = "jobs"
+RESERVE_FILE = DB_FILE + ".reserve"
+RESERVE_BYTES = 1024 * 1024
+RESERVE_STEP = 64 * 1024  # more than one write of the store needs (a few 4 KiB pages)
 PARTIAL_SUFFIX = ".tmp"
 _FULL_ERRNOS = {errno.ENOSPC, errno.EDQUOT}
 _SQLITE_FULL = "database or disk is full"
@@ -54,9 +58,14 @@ def free_space(data_dir: Path, min_free_bytes: int) -> Space:
     free = []
     for path in (data_dir, data_dir / JOBS_DIR):
         with contextlib.suppress(OSError):  # the jobs folder may not exist yet
-            stat = os.statvfs(path)
-            free.append(stat.f_bavail * stat.f_frsize)
+            free.append(free_bytes(path))
     return Space(min(free) if free else 0, min_free_bytes)
+
+
+def free_bytes(path: Path) -> int:
+    """Bytes an unprivileged process may still write on the file system of ``path``."""
+    stat = os.statvfs(path)
+    return stat.f_bavail * stat.f_frsize
 
 
 def is_disk_full(exc: BaseException) -> bool:
@@ -67,6 +76,50 @@ def is_disk_full(exc: BaseException) -> bool:
         code = getattr(exc, "sqlite_errorcode", None)
         return code == sqlite3.SQLITE_FULL or _SQLITE_FULL in str(exc)
     return False
+
+
+class SpaceReserve:
+    """A file of ``size`` bytes held in the data dir for the job store's last writes.
+
+    Once the disk is full, the scheduler gives it back ``step`` bytes at a time, each just
+    before it retries a write that records how a job ended, so that the write finds room while
+    workers and new jobs still find the disk full (they fail, or wait). It fills the file again
+    when there is room. Allocated with ``posix_fallocate``, so the bytes are really taken.
+    """
+
+    def __init__(self, path: Path, size: int = RESERVE_BYTES, step: int = RESERVE_STEP) -> None:
+        self.path = path
+        self.size = size
+        self.step = step
+
+    def held(self) -> int:
+        """Bytes the file holds now (0 when it does not exist)."""
+        try:
+            return min(self.size, os.stat(self.path).st_size)
+        except FileNotFoundError:
+            return 0
+
+    def refill(self) -> bool:
+        """Grow the file back to ``size`` bytes; whether it has them (False: the disk is full).
+        Raises OSError when the file cannot be allocated for another reason."""
+        fd = os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o600)
+        try:
+            os.posix_fallocate(fd, 0, self.size)
+        except OSError as exc:
+            if exc.errno in _FULL_ERRNOS:
+                return False
+            raise
+        finally:
+            os.close(fd)
+        return True
+
+    def give_back(self) -> bool:
+        """Free ``step`` bytes of the file to the file system; False when none is left."""
+        held = self.held()
+        if held == 0:
+            return False
+        os.truncate(self.path, max(0, held - self.step))
+        return True
 
 
 def open_data_dir(data_dir: Path) -> JobStore:

@@ -4,18 +4,39 @@ It claims queued jobs while the executor has free workers, applies the executor'
 store (progress, success, failure, worker crash with retry), enforces each attempt's wall-clock
 limit and stops the workers of jobs canceled through the API. At shutdown the running jobs are
 put back in the queue, so that they run again when the server starts next.
+
+Store writes can fail (a full disk): the scheduler's own bookkeeping never depends on them. A job
+leaves ``_running`` when its worker is done (or stopped), whether or not the store could record
+it; what could not be stored waits in ``_pending`` and is written again at the next tick, in
+order per job, until it is. So the jobs the store marks running are those of ``_running`` (busy
+workers) and those whose end is pending; any other is requeued by the next sweep.
+
+When a write finds the disk full the scheduler holds back what can wait (claiming queued jobs,
+recording progress) and gives back its :class:`~service.datadir.SpaceReserve` a step at a time
+for the writes that end jobs. A job whose success cannot be recorded even then fails with the
+disk's error and keeps no file. Once there is room for the reserve again, it carries on.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, TypeVar
 
 from schemas.jobs import AttemptOutcome, JobStatus
-from service.datadir import tidy_job_dir
+from service.datadir import (
+    RESERVE_BYTES,
+    RESERVE_FILE,
+    SpaceReserve,
+    free_bytes,
+    is_disk_full,
+    tidy_job_dir,
+)
 from service.executors.local import (
     Event,
     Executor,
@@ -31,6 +52,9 @@ from service.logs import job_context
 log = logging.getLogger(__name__)
 
 TIME_LIMIT_ERROR = "time limit exceeded"
+ORPHAN_ERROR = "no worker ran it (the scheduler lost track of it); requeued"
+ROOM_CHECK_SECONDS = 1.0
+RECONCILE_SECONDS = 5.0
 
 
 @dataclass
@@ -39,8 +63,27 @@ class _Running:
     deadline: float
 
 
+@dataclass(frozen=True)
+class _Ended:
+    """An attempt the scheduler ended itself: at its time limit, because the store no longer
+    marks it running (canceled), or because no worker ran it (an orphan, requeued)."""
+
+    job_id: str
+    attempt: int
+    why: Literal["time limit", "stop", "orphan"]
+    error: str
+
+
+Pending = Event | _Ended
+T = TypeVar("T")
+
+
 class Scheduler:
-    """Drives ``executor`` from a background thread; see the module docstring."""
+    """Drives ``executor`` from a background thread; see the module docstring.
+
+    ``jobs_dir`` is the data dir's ``jobs`` folder; the store's reserve is the data dir's
+    ``jobs.sqlite3.reserve``.
+    """
 
     def __init__(
         self,
@@ -58,10 +101,15 @@ class Scheduler:
         self._retries = worker_retries
         self._shutdown_timeout = shutdown_timeout
         self._running: dict[str, _Running] = {}
+        self._pending: list[Pending] = []
+        self._failing: dict[str, int] = {}  # kind of write -> failures since it last worked
+        self._reserve: SpaceReserve | None = SpaceReserve(jobs_dir.parent / RESERVE_FILE)
+        self._full = False
         self._stop = threading.Event()
         self._started = threading.Event()
         self._thread = threading.Thread(target=self._run, name="pcg-scheduler", daemon=True)
         self._last_check = 0.0
+        self._last_room_check = 0.0
         self._last_reconcile = time.monotonic()
 
     @property
@@ -75,6 +123,8 @@ class Scheduler:
         recovered = self._store.recover()
         if recovered:
             log.info("requeued %d job(s) that were running when the server stopped", recovered)
+        if not self._refill_reserve():
+            log.warning("no room for the store's reserve yet (the data dir is full)")
         self._thread.start()
         self._started.wait(30.0)
 
@@ -108,20 +158,24 @@ class Scheduler:
             self._shutdown()
 
     def _tick(self) -> None:
+        self._check_room()
         self._check_running()
         self._reconcile()
         self._dispatch()
         now = time.monotonic()
         next_deadline = min((r.deadline for r in self._running.values()), default=now + 0.25)
         timeout = max(0.0, min(0.25, next_deadline - now))
-        for event in self._executor.poll(timeout):
-            with job_context(event.job_id):
-                self._apply(event)
+        self._receive(self._executor.poll(timeout))
         self._check_deadlines()
+        self._store_pending()
 
     def _dispatch(self) -> None:
+        if self._full:
+            return  # a job claimed now would only fail to store its files
         while self._executor.free_slots() > 0 and not self._stop.is_set():
-            job = self._store.claim_next()
+            job, failure = self._write("claim", self._store.claim_next)
+            if failure is not None:
+                return  # the queued job stays queued; the next tick tries again
             if job is None:
                 return
             task = Task(job.id, job.attempts, job.request, str(self.job_dir(job.id)))
@@ -129,56 +183,16 @@ class Scheduler:
             self._running[job.id] = _Running(job.attempts, time.monotonic() + self._timeout)
             log.info("job %s attempt %d started", job.id, job.attempts)
 
-    def _apply(self, event: Event) -> None:
-        run = self._running.get(event.job_id)
-        if run is None or run.attempt != event.attempt:
-            return
-        if isinstance(event, TaskProgress):
-            self._store.set_progress(event.job_id, event.attempt, event.stage, event.fraction)
-            return
-        if isinstance(event, TaskStarted):
-            if self._store.attempt_started(event.job_id, event.attempt, event.worker):
-                log.warning(
-                    "job %s attempt %d runs again on %s (its worker was lost)",
-                    event.job_id,
-                    event.attempt,
-                    event.worker,
-                )
-            return
-        del self._running[event.job_id]
-        if isinstance(event, TaskDone):
-            s = event.summary
-            self._store.succeed(
-                event.job_id,
-                event.attempt,
-                str(s["result_status"]),
-                None if s.get("exchanges") is None else int(s["exchanges"]),
-                s.get("archive_error"),
-                mode=s.get("mode"),
-                planning_seconds=s.get("planning_seconds"),
-            )
-            log.info("job %s succeeded (%s)", event.job_id, s.get("result_status"))
-            self._tidy(event.job_id, keep_results=True)
-        elif isinstance(event, TaskFailed) and event.crashed:
-            self._crashed(event)
-        elif isinstance(event, TaskFailed):
-            self._store.fail(event.job_id, event.attempt, event.error)
-            log.info("job %s failed: %s", event.job_id, event.error)
-            self._tidy(event.job_id, keep_results=False)
-
-    def _crashed(self, event: TaskFailed) -> None:
-        job = self._store.get(event.job_id)
-        crashes = (job.crashes if job else 0) + 1
-        if crashes <= self._retries:
-            self._store.retry(event.job_id, event.attempt, f"{event.error}; retrying")
-            log.warning("job %s: %s; retrying", event.job_id, event.error)
-        else:
-            tries = "once" if crashes == 1 else f"{crashes} times"
-            error = f"{event.error}; the worker died {tries}, giving up"
-            self._store.fail(event.job_id, event.attempt, error, crashed=True)
-            log.warning("job %s failed: %s", event.job_id, error)
-        # A killed worker may have left a plan and half an archive; the next attempt starts clean.
-        self._tidy(event.job_id, keep_results=False)
+    def _receive(self, events: list[Event]) -> None:
+        """Book the executor's events (a finished task's job is no longer running on a worker,
+        stored or not) and queue them for the store."""
+        for event in events:
+            run = self._running.get(event.job_id)
+            if run is None or run.attempt != event.attempt:
+                continue  # from an attempt this scheduler has stopped already
+            if isinstance(event, TaskDone | TaskFailed):
+                del self._running[event.job_id]
+            self._pending.append(event)
 
     def _check_deadlines(self) -> None:
         now = time.monotonic()
@@ -186,11 +200,7 @@ class Scheduler:
             if now >= run.deadline:
                 self._executor.cancel(job_id)
                 del self._running[job_id]
-                self._store.fail(
-                    job_id, run.attempt, TIME_LIMIT_ERROR, outcome=AttemptOutcome.timed_out
-                )
-                log.info("job %s: %s", job_id, TIME_LIMIT_ERROR)
-                self._tidy(job_id, keep_results=False)
+                self._pending.append(_Ended(job_id, run.attempt, "time limit", TIME_LIMIT_ERROR))
 
     def _check_running(self) -> None:
         """Stop the workers of running jobs that are no longer running in the store (canceled)."""
@@ -206,32 +216,249 @@ class Scheduler:
                 # The store closes the attempt when it cancels the job; whatever else ended it
                 # (another writer of the jobs table), its run ends here.
                 error = job.error if job else "the job was deleted"
-                self._store.end_attempt(job_id, run.attempt, AttemptOutcome.canceled, error)
+                self._pending.append(_Ended(job_id, run.attempt, "stop", error or "stopped"))
                 log.info("job %s stopped (%s)", job_id, job.status if job else "gone")
-                self._tidy(job_id, keep_results=False)
+
+    def _reconcile(self) -> None:
+        """Requeue jobs marked running that no worker runs and whose end is not pending."""
+        now = time.monotonic()
+        if now - self._last_reconcile < RECONCILE_SECONDS:
+            return
+        self._last_reconcile = now
+        ending = {p.job_id for p in self._pending if _ends(p)}
+        for job_id, attempt in self._store.running():
+            if job_id not in self._running and job_id not in ending:
+                self._pending.append(_Ended(job_id, attempt, "orphan", ORPHAN_ERROR))
 
     def _tidy(self, job_id: str, keep_results: bool) -> None:
         """An attempt ended (its worker stopped): no partial file stays in the job's folder, and
         no result unless the job succeeded (:func:`service.datadir.tidy_job_dir`)."""
         tidy_job_dir(self.job_dir(job_id), keep_results)
 
-    def _reconcile(self) -> None:
-        """Requeue jobs marked running that no worker runs (e.g. after a failed tick)."""
-        now = time.monotonic()
-        if now - self._last_reconcile < 5.0:
-            return
-        self._last_reconcile = now
-        for job_id, attempt in self._store.running():
-            orphan = "no worker ran it (the scheduler lost track of it); requeued"
-            if job_id not in self._running and self._store.requeue(job_id, attempt, orphan):
-                log.warning("job %s was marked running without a worker; requeued", job_id)
-
     def _shutdown(self) -> None:
+        self._store_pending()  # what still fails is requeued by the next start (recover)
         interrupted = self._executor.shutdown(self._shutdown_timeout)
         for task in interrupted:
-            self._store.requeue(task.job_id, task.attempt, "the server shut down while it ran")
+            why = "the server shut down while it ran"
+            requeue = functools.partial(self._store.requeue, task.job_id, task.attempt, why)
+            self._write("requeue", requeue)
             # It runs again from the start: a half-written archive must not wait for that.
             self._tidy(task.job_id, keep_results=False)
         if interrupted:
             log.info("requeued %d running job(s) for the next start", len(interrupted))
         self._running.clear()
+
+    # --- storing events -------------------------------------------------------------------
+
+    def _store_pending(self) -> None:
+        """Write what is pending, in order per job: an event kept for the next tick keeps the
+        later events of its job with it (a start before the end), except progress, which
+        nothing waits for. Progress of a job no longer running is dropped, and so is progress
+        a newer one replaces; while the disk is full progress is not written at all."""
+        kept: list[Pending] = []
+        waiting: set[str] = set()
+        for item in self._current(self._pending):
+            if item.job_id in waiting or (self._full and isinstance(item, TaskProgress)):
+                left: Pending | None = item
+            else:
+                with job_context(item.job_id):
+                    left = self._store_one(item)
+            if left is not None:
+                kept.append(left)
+                if not isinstance(left, TaskProgress):
+                    waiting.add(left.job_id)
+        self._pending = kept
+
+    def _current(self, items: list[Pending]) -> list[Pending]:
+        """``items`` without progress that no longer says anything: of an attempt that is not
+        running, or followed by newer progress of the same job."""
+        newer: set[str] = set()
+        current: list[Pending] = []
+        for item in reversed(items):
+            if isinstance(item, TaskProgress):
+                run = self._running.get(item.job_id)
+                if item.job_id in newer or run is None or run.attempt != item.attempt:
+                    continue
+                newer.add(item.job_id)
+            current.append(item)
+        return current[::-1]
+
+    def _store_one(self, item: Pending) -> Pending | None:
+        """Store one item; returns None, or what to keep for the next tick. On a full disk the
+        reserve is given back a step at a time for every write but progress; a success that
+        still cannot be recorded becomes the failure of its job (without its files)."""
+        while True:
+            _, failure = self._write(_kind(item), functools.partial(self._apply, item))
+            if failure is None:
+                return None
+            if not is_disk_full(failure) or isinstance(item, TaskProgress):
+                return item
+            if self._give_back_reserve():
+                continue
+            if not isinstance(item, TaskDone):
+                return item
+            item = self._unstorable(item, failure)
+
+    def _unstorable(self, event: TaskDone, failure: Exception) -> TaskFailed:
+        """The worker stored the job's files but the store cannot record its success: the job
+        fails with the disk's error, and its files go (which also frees their room)."""
+        self._tidy(event.job_id, keep_results=False)
+        error = f"could not store the result: {failure}"
+        log.warning("job %s: its success cannot be recorded (%s); it fails", event.job_id, failure)
+        return TaskFailed(event.job_id, event.attempt, error)
+
+    def _apply(self, item: Pending) -> None:
+        if isinstance(item, TaskProgress):
+            self._store.set_progress(item.job_id, item.attempt, item.stage, item.fraction)
+        elif isinstance(item, TaskStarted):
+            if self._store.attempt_started(item.job_id, item.attempt, item.worker):
+                log.warning(
+                    "job %s attempt %d runs again on %s (its worker was lost)",
+                    item.job_id,
+                    item.attempt,
+                    item.worker,
+                )
+        elif isinstance(item, TaskDone):
+            s = item.summary
+            self._store.succeed(
+                item.job_id,
+                item.attempt,
+                str(s["result_status"]),
+                None if s.get("exchanges") is None else int(s["exchanges"]),
+                s.get("archive_error"),
+                mode=s.get("mode"),
+                planning_seconds=s.get("planning_seconds"),
+            )
+            log.info("job %s succeeded (%s)", item.job_id, s.get("result_status"))
+            self._tidy(item.job_id, keep_results=True)
+        elif isinstance(item, TaskFailed) and item.crashed:
+            # A killed worker may have left a plan and half an archive; the next attempt starts
+            # clean. Files go before the write: their room may be what the write needs.
+            self._tidy(item.job_id, keep_results=False)
+            self._crashed(item)
+        elif isinstance(item, TaskFailed):
+            self._tidy(item.job_id, keep_results=False)
+            self._store.fail(item.job_id, item.attempt, item.error)
+            log.info("job %s failed: %s", item.job_id, item.error)
+        else:
+            self._ended(item)
+
+    def _crashed(self, event: TaskFailed) -> None:
+        job = self._store.get(event.job_id)
+        crashes = (job.crashes if job else 0) + 1
+        if crashes <= self._retries:
+            self._store.retry(event.job_id, event.attempt, f"{event.error}; retrying")
+            log.warning("job %s: %s; retrying", event.job_id, event.error)
+        else:
+            tries = "once" if crashes == 1 else f"{crashes} times"
+            error = f"{event.error}; the worker died {tries}, giving up"
+            self._store.fail(event.job_id, event.attempt, error, crashed=True)
+            log.warning("job %s failed: %s", event.job_id, error)
+
+    def _ended(self, item: _Ended) -> None:
+        if item.why == "orphan":
+            if self._store.requeue(item.job_id, item.attempt, item.error):
+                log.warning("job %s was marked running without a worker; requeued", item.job_id)
+            return
+        self._tidy(item.job_id, keep_results=False)
+        if item.why == "time limit":
+            timed_out = AttemptOutcome.timed_out
+            self._store.fail(item.job_id, item.attempt, item.error, outcome=timed_out)
+            log.info("job %s: %s", item.job_id, item.error)
+        else:
+            self._store.end_attempt(item.job_id, item.attempt, AttemptOutcome.canceled, item.error)
+
+    def _write(self, kind: str, write: Callable[[], T]) -> tuple[T | None, Exception | None]:
+        """Run one store write; returns (its result, None) or (None, the exception). A kind of
+        write that fails is logged once: until it works again, or while the disk is full, until
+        there is room; a full disk also stops what can wait (see :meth:`_check_room`)."""
+        try:
+            result = write()
+        except Exception as exc:
+            full = is_disk_full(exc)
+            if kind not in self._failing and full:
+                log.warning("could not store a job's %s: %s (logged once)", kind, exc)
+            elif kind not in self._failing:
+                log.exception("could not store a job's %s; retrying (logged once)", kind)
+            self._failing[kind] = self._failing.get(kind, 0) + 1
+            if full:
+                self._disk_full(exc)
+            return None, exc
+        if not self._full and (failures := self._failing.pop(kind, 0)):
+            log.info("stored a job's %s again, after %d failed write(s)", kind, failures)
+        return result, None
+
+    # --- a full disk ----------------------------------------------------------------------
+
+    def _disk_full(self, exc: Exception) -> None:
+        if self._full:
+            return
+        self._full = True
+        log.warning(
+            "the job store found the data dir full (%s): queued jobs wait and progress is not"
+            " recorded until there is room; the ends of running jobs are recorded in the"
+            " store's reserve",
+            exc,
+        )
+
+    def _give_back_reserve(self) -> bool:
+        """Free one step of the reserve for a write that ends a job; False when none is left."""
+        if self._reserve is None:
+            return False
+        try:
+            return self._reserve.give_back()
+        except OSError as exc:
+            log.warning("cannot use the store's reserve %s: %s", self._reserve.path, exc)
+            self._reserve = None
+            return False
+
+    def _check_room(self) -> None:
+        """Every second while the disk is full (or the reserve is short): when the data dir
+        has room for the whole reserve and as much again, refill it and carry on."""
+        now = time.monotonic()
+        reserve = self._reserve
+        short = reserve is not None and reserve.held() < reserve.size
+        if not (self._full or short) or now - self._last_room_check < ROOM_CHECK_SECONDS:
+            return
+        self._last_room_check = now
+        try:
+            free = free_bytes(self._jobs_dir.parent)  # the store's file system
+        except OSError:
+            return
+        missing = reserve.size - reserve.held() if reserve is not None else 0
+        if free < missing + RESERVE_BYTES or not self._refill_reserve():
+            return
+        if self._full:
+            self._full = False
+            log.info("the data dir has room again (%d bytes free): jobs start again", free)
+
+    def _refill_reserve(self) -> bool:
+        """Fill the reserve to its size; whether it has it (True without a reserve)."""
+        if self._reserve is None:
+            return True
+        try:
+            if self._reserve.refill():
+                return True
+        except OSError as exc:
+            log.warning("cannot keep a reserve %s: %s", self._reserve.path, exc)
+            self._reserve = None
+            return True
+        return False
+
+
+def _ends(item: Pending) -> bool:
+    """Whether ``item`` ends its job's attempt (once stored, the store no longer runs it)."""
+    return not isinstance(item, TaskProgress | TaskStarted)
+
+
+def _kind(item: Pending) -> str:
+    """The kind of write of ``item``, as the log names it."""
+    if isinstance(item, TaskProgress):
+        return "progress"
+    if isinstance(item, TaskStarted):
+        return "start"
+    if isinstance(item, TaskDone):
+        return "success"
+    if isinstance(item, TaskFailed):
+        return "crash" if item.crashed else "failure"
+    return item.why

@@ -4,8 +4,11 @@ executor (a SpawnPool of worker processes) in this process, no HTTP server."""
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
+import sqlite3
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,7 +19,8 @@ from conftest import quick_request, slow_request, wait_until
 
 from schemas.convert import RequestLimits
 from schemas.jobs import JobStatus
-from service.executors.local import SpawnPool
+from service.datadir import RESERVE_BYTES, RESERVE_FILE
+from service.executors.local import Executor, SpawnPool
 from service.executors.worker import ARCHIVE_FILE, PLAN_FILE, WorkerConfig
 from service.jobs.scheduler import TIME_LIMIT_ERROR, Scheduler
 from service.jobs.store import JobRecord, JobStore
@@ -70,12 +74,18 @@ class Rig:
 
 @pytest.fixture
 def make_rig(tmp_path: Path) -> Iterator[Callable[..., Rig]]:
-    """``make_rig(workers=1, job_timeout=300.0, worker_retries=1)``: a started scheduler on the
-    store of ``tmp_path``; stopped after the test."""
+    """``make_rig(workers=1, job_timeout=300.0, worker_retries=1, store=None)``: a scheduler
+    on the store of ``tmp_path`` (or ``store``, at ``tmp_path / "jobs.sqlite3"``), started by
+    the test; stopped after the test."""
     rigs: list[Rig] = []
 
-    def make(workers: int = 1, job_timeout: float = 300.0, worker_retries: int = 1) -> Rig:
-        store = rigs[0].store if rigs else JobStore(tmp_path / "jobs.sqlite3")
+    def make(
+        workers: int = 1,
+        job_timeout: float = 300.0,
+        worker_retries: int = 1,
+        store: JobStore | None = None,
+    ) -> Rig:
+        store = store or (rigs[0].store if rigs else JobStore(tmp_path / "jobs.sqlite3"))
         pool = SpawnPool(workers, WorkerConfig(RequestLimits()), cancel_grace=0.2)
         scheduler = Scheduler(store, pool, tmp_path / "jobs", job_timeout, worker_retries)
         rig = Rig(store, scheduler, tmp_path / "jobs")
@@ -202,3 +212,86 @@ def test_start_requeues_jobs_left_running_by_a_dead_server(make_rig: Callable[..
     rig.scheduler.start()
     job = rig.finished(job_id)
     assert job.status == JobStatus.succeeded and job.attempts == 2, job
+
+
+class FailingOnceStore(JobStore):
+    """A real store with three twists: it has no job to claim until ``executor`` has ``jobs``
+    workers ready (asked from the scheduler's thread, which claims: one tick claims them all),
+    its first
+    ``attempt_started`` waits until those jobs have stored their archives (so that the
+    scheduler's next poll brings all their ends in one batch), and its first ``succeed``
+    raises ``error`` instead of writing."""
+
+    def __init__(self, path: Path, jobs_dir: Path, jobs: int, error: Exception) -> None:
+        super().__init__(path)
+        self._jobs_dir, self._jobs, self._error = jobs_dir, jobs, error
+        self.executor: Executor | None = None
+        self._claims_open = False
+        self.stalled_until: float | None = None
+        self.succeed_calls: list[tuple[str, bool]] = []  # (job id, whether it raised)
+
+    def claim_next(self) -> JobRecord | None:
+        if self.executor is not None and self.executor.free_slots() >= self._jobs:
+            self._claims_open = True
+        return super().claim_next() if self._claims_open else None
+
+    def attempt_started(self, job_id: str, attempt: int, worker: str) -> bool:
+        if self.stalled_until is None:
+            stored = lambda: len(list(self._jobs_dir.glob(f"*/{ARCHIVE_FILE}")))  # noqa: E731
+            wait_until(lambda: stored() == self._jobs, START_UP, "the archives")
+            time.sleep(1.0)  # their workers' "done" messages are on the pipes now
+            self.stalled_until = time.monotonic()
+        return super().attempt_started(job_id, attempt, worker)
+
+    def succeed(self, job_id: str, *args: Any, **kwargs: Any) -> bool:
+        fails = not self.succeed_calls
+        self.succeed_calls.append((job_id, fails))
+        if fails:
+            raise self._error
+        return super().succeed(job_id, *args, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "error",
+    [
+        sqlite3.OperationalError("disk I/O error"),
+        sqlite3.OperationalError("database or disk is full"),
+    ],
+    ids=["io-error", "disk-full"],
+)
+def test_a_write_that_fails_in_the_middle_of_a_batch_loses_no_event(
+    make_rig: Callable[..., Rig],
+    tmp_path: Path,
+    error: Exception,
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    caplog.set_level(logging.INFO, logger="service.jobs.scheduler")
+    store = FailingOnceStore(tmp_path / "jobs.sqlite3", tmp_path / "jobs", 2, error)
+    rig = make_rig(workers=2, store=store)
+    first, second = rig.submit(quick_request()), rig.submit(quick_request(8))
+    store.executor = rig.scheduler.executor
+    rig.scheduler.start()
+    wait_until(lambda: store.stalled_until is not None, START_UP, "both archives")
+    # Both ends came in one batch and the first success failed to store; neither waits for
+    # the time limit (300 s), neither runs again.
+    for job_id in (first, second):
+        job = rig.finished(job_id, timeout=15.0)
+        assert job.status == JobStatus.succeeded and job.attempts == 1, job
+        assert (rig.jobs_dir / job_id / PLAN_FILE).exists()
+    failed, _ = store.succeed_calls[0]
+    other = second if failed == first else first
+    if "disk is full" in str(error):
+        # Retried at once in a step of the store's reserve; the other job's end follows.
+        assert store.succeed_calls == [(failed, True), (failed, False), (other, False)]
+    else:
+        # Kept for the next tick; the other job's end, later in the batch, is stored first.
+        assert store.succeed_calls == [(failed, True), (other, False), (failed, False)]
+    assert store.running() == []
+    assert all(w.job_id is None for w in rig.scheduler.executor.workers())
+    messages = [r.getMessage() for r in caplog.records]
+    assert not any("tick failed" in m for m in messages), messages
+    assert sum("could not store a job's success" in m for m in messages) == 1, messages
+    # The scheduler carries on: after a full disk, once the reserve is whole again.
+    later = rig.submit(quick_request())
+    assert rig.finished(later, timeout=START_UP).status == JobStatus.succeeded
+    assert (tmp_path / RESERVE_FILE).stat().st_size == RESERVE_BYTES
