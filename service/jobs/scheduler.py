@@ -12,9 +12,9 @@ order per job, until it is. So the jobs the store marks running are those of ``_
 workers) and those whose end is pending; any other is requeued by the next sweep.
 
 When a write finds the disk full the scheduler holds back what can wait (claiming queued jobs,
-recording progress) and gives back its :class:`~service.datadir.SpaceReserve` a step at a time
-for the writes that end jobs. A job whose success cannot be recorded even then fails with the
-disk's error and keeps no file. Once there is room for the reserve again, it carries on.
+recording progress) and gives the writes that end jobs room from the store's reserve
+(:mod:`service.jobs.store_writes`). A job whose success cannot be recorded even then fails with
+the disk's error and keeps no file. Once there is room again, it carries on.
 """
 
 from __future__ import annotations
@@ -23,20 +23,12 @@ import functools
 import logging
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, TypeVar
+from typing import Literal
 
 from schemas.jobs import AttemptOutcome, JobStatus
-from service.datadir import (
-    RESERVE_BYTES,
-    RESERVE_FILE,
-    SpaceReserve,
-    free_bytes,
-    is_disk_full,
-    tidy_job_dir,
-)
+from service.datadir import is_disk_full, tidy_job_dir
 from service.executors.local import (
     Event,
     Executor,
@@ -47,13 +39,13 @@ from service.executors.local import (
     TaskStarted,
 )
 from service.jobs.store import JobStore
+from service.jobs.store_writes import StoreWrites
 from service.logs import job_context
 
 log = logging.getLogger(__name__)
 
 TIME_LIMIT_ERROR = "time limit exceeded"
 ORPHAN_ERROR = "no worker ran it (the scheduler lost track of it); requeued"
-ROOM_CHECK_SECONDS = 1.0
 RECONCILE_SECONDS = 5.0
 
 
@@ -75,7 +67,6 @@ class _Ended:
 
 
 Pending = Event | _Ended
-T = TypeVar("T")
 
 
 class Scheduler:
@@ -102,14 +93,11 @@ class Scheduler:
         self._shutdown_timeout = shutdown_timeout
         self._running: dict[str, _Running] = {}
         self._pending: list[Pending] = []
-        self._failing: dict[str, int] = {}  # kind of write -> failures since it last worked
-        self._reserve: SpaceReserve | None = SpaceReserve(jobs_dir.parent / RESERVE_FILE)
-        self._full = False
+        self._writes = StoreWrites(jobs_dir.parent)
         self._stop = threading.Event()
         self._started = threading.Event()
         self._thread = threading.Thread(target=self._run, name="pcg-scheduler", daemon=True)
         self._last_check = 0.0
-        self._last_room_check = 0.0
         self._last_reconcile = time.monotonic()
 
     @property
@@ -123,8 +111,7 @@ class Scheduler:
         recovered = self._store.recover()
         if recovered:
             log.info("requeued %d job(s) that were running when the server stopped", recovered)
-        if not self._refill_reserve():
-            log.warning("no room for the store's reserve yet (the data dir is full)")
+        self._writes.start()
         self._thread.start()
         self._started.wait(30.0)
 
@@ -158,7 +145,7 @@ class Scheduler:
             self._shutdown()
 
     def _tick(self) -> None:
-        self._check_room()
+        self._writes.check_room()
         self._check_running()
         self._reconcile()
         self._dispatch()
@@ -170,10 +157,10 @@ class Scheduler:
         self._store_pending()
 
     def _dispatch(self) -> None:
-        if self._full:
+        if self._writes.full:
             return  # a job claimed now would only fail to store its files
         while self._executor.free_slots() > 0 and not self._stop.is_set():
-            job, failure = self._write("claim", self._store.claim_next)
+            job, failure = self._writes.write("claim", self._store.claim_next)
             if failure is not None:
                 return  # the queued job stays queued; the next tick tries again
             if job is None:
@@ -241,7 +228,7 @@ class Scheduler:
         for task in interrupted:
             why = "the server shut down while it ran"
             requeue = functools.partial(self._store.requeue, task.job_id, task.attempt, why)
-            self._write("requeue", requeue)
+            self._writes.write("requeue", requeue)
             # It runs again from the start: a half-written archive must not wait for that.
             self._tidy(task.job_id, keep_results=False)
         if interrupted:
@@ -258,7 +245,7 @@ class Scheduler:
         kept: list[Pending] = []
         waiting: set[str] = set()
         for item in self._current(self._pending):
-            if item.job_id in waiting or (self._full and isinstance(item, TaskProgress)):
+            if item.job_id in waiting or (self._writes.full and isinstance(item, TaskProgress)):
                 left: Pending | None = item
             else:
                 with job_context(item.job_id):
@@ -288,12 +275,12 @@ class Scheduler:
         reserve is given back a step at a time for every write but progress; a success that
         still cannot be recorded becomes the failure of its job (without its files)."""
         while True:
-            _, failure = self._write(_kind(item), functools.partial(self._apply, item))
+            _, failure = self._writes.write(_kind(item), functools.partial(self._apply, item))
             if failure is None:
                 return None
             if not is_disk_full(failure) or isinstance(item, TaskProgress):
                 return item
-            if self._give_back_reserve():
+            if self._writes.give_back_reserve():
                 continue
             if not isinstance(item, TaskDone):
                 return item
@@ -320,7 +307,7 @@ class Scheduler:
                 )
         elif isinstance(item, TaskDone):
             s = item.summary
-            self._store.succeed(
+            stands = self._store.succeed(
                 item.job_id,
                 item.attempt,
                 str(s["result_status"]),
@@ -329,8 +316,10 @@ class Scheduler:
                 mode=s.get("mode"),
                 planning_seconds=s.get("planning_seconds"),
             )
-            log.info("job %s succeeded (%s)", item.job_id, s.get("result_status"))
-            self._tidy(item.job_id, keep_results=True)
+            if stands:
+                log.info("job %s succeeded (%s)", item.job_id, s.get("result_status"))
+            # Not when the job was canceled (or deleted) before its success could be stored.
+            self._tidy(item.job_id, keep_results=stands)
         elif isinstance(item, TaskFailed) and item.crashed:
             # A killed worker may have left a plan and half an archive; the next attempt starts
             # clean. Files go before the write: their room may be what the write needs.
@@ -367,83 +356,6 @@ class Scheduler:
             log.info("job %s: %s", item.job_id, item.error)
         else:
             self._store.end_attempt(item.job_id, item.attempt, AttemptOutcome.canceled, item.error)
-
-    def _write(self, kind: str, write: Callable[[], T]) -> tuple[T | None, Exception | None]:
-        """Run one store write; returns (its result, None) or (None, the exception). A kind of
-        write that fails is logged once: until it works again, or while the disk is full, until
-        there is room; a full disk also stops what can wait (see :meth:`_check_room`)."""
-        try:
-            result = write()
-        except Exception as exc:
-            full = is_disk_full(exc)
-            if kind not in self._failing and full:
-                log.warning("could not store a job's %s: %s (logged once)", kind, exc)
-            elif kind not in self._failing:
-                log.exception("could not store a job's %s; retrying (logged once)", kind)
-            self._failing[kind] = self._failing.get(kind, 0) + 1
-            if full:
-                self._disk_full(exc)
-            return None, exc
-        if not self._full and (failures := self._failing.pop(kind, 0)):
-            log.info("stored a job's %s again, after %d failed write(s)", kind, failures)
-        return result, None
-
-    # --- a full disk ----------------------------------------------------------------------
-
-    def _disk_full(self, exc: Exception) -> None:
-        if self._full:
-            return
-        self._full = True
-        log.warning(
-            "the job store found the data dir full (%s): queued jobs wait and progress is not"
-            " recorded until there is room; the ends of running jobs are recorded in the"
-            " store's reserve",
-            exc,
-        )
-
-    def _give_back_reserve(self) -> bool:
-        """Free one step of the reserve for a write that ends a job; False when none is left."""
-        if self._reserve is None:
-            return False
-        try:
-            return self._reserve.give_back()
-        except OSError as exc:
-            log.warning("cannot use the store's reserve %s: %s", self._reserve.path, exc)
-            self._reserve = None
-            return False
-
-    def _check_room(self) -> None:
-        """Every second while the disk is full (or the reserve is short): when the data dir
-        has room for the whole reserve and as much again, refill it and carry on."""
-        now = time.monotonic()
-        reserve = self._reserve
-        short = reserve is not None and reserve.held() < reserve.size
-        if not (self._full or short) or now - self._last_room_check < ROOM_CHECK_SECONDS:
-            return
-        self._last_room_check = now
-        try:
-            free = free_bytes(self._jobs_dir.parent)  # the store's file system
-        except OSError:
-            return
-        missing = reserve.size - reserve.held() if reserve is not None else 0
-        if free < missing + RESERVE_BYTES or not self._refill_reserve():
-            return
-        if self._full:
-            self._full = False
-            log.info("the data dir has room again (%d bytes free): jobs start again", free)
-
-    def _refill_reserve(self) -> bool:
-        """Fill the reserve to its size; whether it has it (True without a reserve)."""
-        if self._reserve is None:
-            return True
-        try:
-            if self._reserve.refill():
-                return True
-        except OSError as exc:
-            log.warning("cannot keep a reserve %s: %s", self._reserve.path, exc)
-            self._reserve = None
-            return True
-        return False
 
 
 def _ends(item: Pending) -> bool:

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import pytest
 from conftest import FINISHED, Server, quick_request, wait_until
-from test_disk_and_retention import fill, partial_files, tmpfs
+from test_disk_and_retention import fill, free_bytes, partial_files, tmpfs
 
-from service.datadir import RESERVE_BYTES, RESERVE_FILE
+from service.datadir import RESERVE_BYTES, RESERVE_FILE, SpaceReserve
 from service.jobs.scheduler import TIME_LIMIT_ERROR
 
 pytestmark = pytest.mark.timeout(300)
@@ -23,6 +23,28 @@ pytestmark = pytest.mark.timeout(300)
 LOADED = 120.0  # generous bound for a server's start-up on a loaded machine
 SETTLED = 5.0  # a job's end is stored within this of its worker finishing
 JOB_TIMEOUT = 120  # the time limit no job may wait for
+
+
+def test_the_reserve_takes_its_bytes_gives_them_back_in_steps_and_refills(
+    tmp_path: Path,
+) -> None:
+    with tmpfs(tmp_path / "disk", "4m") as disk:
+        reserve = SpaceReserve(disk / RESERVE_FILE, size=1024 * 1024, step=256 * 1024)
+        before = free_bytes(disk)
+        assert reserve.refill() and reserve.held() == reserve.size
+        assert before - free_bytes(disk) >= reserve.size  # allocated, not a sparse file
+        ballast = fill(disk)
+        assert free_bytes(disk) == 0
+        assert reserve.give_back() and reserve.held() == 3 * reserve.step
+        assert free_bytes(disk) >= reserve.step  # the step is free for the store's write
+        for left in (2, 1, 0):
+            assert reserve.give_back() and reserve.held() == left * reserve.step
+        assert not reserve.give_back()  # nothing left to give
+        more = fill(disk)  # what was given back is taken by others
+        assert not reserve.refill()  # no room: False, not an exception
+        ballast.unlink()
+        more.unlink()
+        assert reserve.refill() and reserve.held() == reserve.size
 
 
 def _planning(job: dict) -> bool:
@@ -79,6 +101,8 @@ def _fill_while_two_jobs_plan(server: Server) -> None:
             job = server.job(job_id)
             if job["status"] in FINISHED and job_id not in final:
                 final[job_id], jobs[job_id] = time.monotonic(), job
+                # Its end is stored after its worker is done: since the last look at workers.
+                worker_done.setdefault(job_id, final[job_id])
                 note(f"{job_id[:8]} {job['status']}: {job['error']}")
         time.sleep(0.1)
     report = "\n".join(timeline)

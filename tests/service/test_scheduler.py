@@ -18,11 +18,11 @@ import pytest
 from conftest import quick_request, slow_request, wait_until
 
 from schemas.convert import RequestLimits
-from schemas.jobs import JobStatus
+from schemas.jobs import AttemptOutcome, JobStatus
 from service.datadir import RESERVE_BYTES, RESERVE_FILE
 from service.executors.local import Executor, SpawnPool
 from service.executors.worker import ARCHIVE_FILE, PLAN_FILE, WorkerConfig
-from service.jobs.scheduler import TIME_LIMIT_ERROR, Scheduler
+from service.jobs.scheduler import ORPHAN_ERROR, RECONCILE_SECONDS, TIME_LIMIT_ERROR, Scheduler
 from service.jobs.store import JobRecord, JobStore
 
 pytestmark = pytest.mark.timeout(400)
@@ -265,7 +265,7 @@ def test_a_write_that_fails_in_the_middle_of_a_batch_loses_no_event(
     error: Exception,
     caplog: pytest.LogCaptureFixture,
 ) -> None:
-    caplog.set_level(logging.INFO, logger="service.jobs.scheduler")
+    caplog.set_level(logging.INFO, logger="service.jobs")
     store = FailingOnceStore(tmp_path / "jobs.sqlite3", tmp_path / "jobs", 2, error)
     rig = make_rig(workers=2, store=store)
     first, second = rig.submit(quick_request()), rig.submit(quick_request(8))
@@ -295,3 +295,24 @@ def test_a_write_that_fails_in_the_middle_of_a_batch_loses_no_event(
     later = rig.submit(quick_request())
     assert rig.finished(later, timeout=START_UP).status == JobStatus.succeeded
     assert (tmp_path / RESERVE_FILE).stat().st_size == RESERVE_BYTES
+
+
+def test_a_job_marked_running_without_a_worker_is_requeued_within_one_sweep(
+    make_rig: Callable[..., Rig],
+) -> None:
+    rig = make_rig(workers=1)
+    rig.scheduler.start()
+    slow = rig.submit(slow_request())
+    rig.worker_of(slow)  # the only worker is busy: nothing else is claimed
+    lost = rig.submit(quick_request())
+    claimed = rig.store.claim_next()  # marked running, but no worker runs it
+    assert claimed is not None and claimed.id == lost
+    marked = time.monotonic()
+    rig.wait(lost, lambda j: j.status == JobStatus.queued, RECONCILE_SECONDS + 5.0)
+    assert time.monotonic() - marked < RECONCILE_SECONDS + 5.0
+    (attempt,) = rig.store.attempts([lost])[lost]
+    assert (attempt.outcome, attempt.error) == (AttemptOutcome.requeued, ORPHAN_ERROR)
+    rig.store.cancel(slow)
+    rig.scheduler.notify()
+    job = rig.finished(lost)
+    assert job.status == JobStatus.succeeded and job.attempts == 2, job
