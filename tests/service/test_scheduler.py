@@ -316,3 +316,33 @@ def test_a_job_marked_running_without_a_worker_is_requeued_within_one_sweep(
     rig.scheduler.notify()
     job = rig.finished(lost)
     assert job.status == JobStatus.succeeded and job.attempts == 2, job
+
+
+class SuccessNeverFits(JobStore):
+    """A real store whose ``succeed`` always finds the disk full (every other write works)."""
+
+    def succeed(self, job_id: str, *args: Any, **kwargs: Any) -> bool:
+        raise sqlite3.OperationalError("database or disk is full")
+
+
+def test_a_success_the_store_cannot_record_fails_the_job_with_the_disks_error(
+    make_rig: Callable[..., Rig], tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    caplog.set_level(logging.INFO, logger="service.jobs")
+    rig = make_rig(workers=1, store=SuccessNeverFits(tmp_path / "jobs.sqlite3"))
+    rig.scheduler.start()
+    job_id = rig.submit(quick_request())
+    job = rig.finished(job_id)
+    # The whole reserve was given back, step by step, before the job was failed.
+    assert job.status == JobStatus.failed, job
+    assert job.error == "could not store the result: database or disk is full", job
+    assert not (rig.jobs_dir / job_id).exists()  # its plan and archive went
+    (attempt,) = rig.store.attempts([job_id])[job_id]
+    assert attempt.outcome == AttemptOutcome.failed and attempt.error == job.error
+    messages = [r.getMessage() for r in caplog.records]
+    assert sum("could not store a job's success" in m for m in messages) == 1, messages
+    # There is room in tmp_path: the reserve is refilled and the next job starts.
+    reserve = tmp_path / RESERVE_FILE
+    wait_until(lambda: reserve.stat().st_size == RESERVE_BYTES, 10.0, "the reserve refilled")
+    later = rig.submit(quick_request())
+    assert rig.finished(later).status == JobStatus.failed  # its success does not fit either
