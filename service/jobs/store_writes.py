@@ -90,7 +90,14 @@ class StoreWrites:
             return
         if self.full:
             self.full = False
-            log.info("the data dir has room again (%d bytes free): jobs start again", free)
+            failed = sum(self._failing.values())
+            self._failing.clear()  # a later full disk is logged again
+            log.info(
+                "the data dir has room again (%d bytes free, %d write(s) had failed): jobs"
+                " start again",
+                free,
+                failed,
+            )
 
     def _disk_full(self, exc: Exception) -> None:
         if self.full:
