@@ -102,15 +102,16 @@ class SpaceReserve:
     def refill(self) -> bool:
         """Grow the file back to ``size`` bytes; whether it has them (False: the disk is full).
         Raises OSError when the file cannot be allocated for another reason."""
-        fd = os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o600)
         try:
-            os.posix_fallocate(fd, 0, self.size)
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o600)
+            try:
+                os.posix_fallocate(fd, 0, self.size)
+            finally:
+                os.close(fd)
         except OSError as exc:
             if exc.errno in _FULL_ERRNOS:
                 return False
             raise
-        finally:
-            os.close(fd)
         return True
 
     def give_back(self) -> bool:

@@ -42,6 +42,7 @@ def test_the_reserve_takes_its_bytes_gives_them_back_in_steps_and_refills(
         assert not reserve.give_back()  # nothing left to give
         more = fill(disk)  # what was given back is taken by others
         assert not reserve.refill()  # no room: False, not an exception
+        assert not SpaceReserve(disk / "another").refill()  # not even for a new file
         ballast.unlink()
         more.unlink()
         assert reserve.refill() and reserve.held() == reserve.size
