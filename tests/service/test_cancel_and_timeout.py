@@ -67,7 +67,9 @@ def test_cancel_queued_and_running_jobs(server_factory):
 
 
 def test_time_limit_fails_the_job(server_factory):
-    limit = 3.0
+    # Between both jobs: the slow one plans for about 10 s alone, the quick one in under
+    # 1 s (3 s failed the quick one on a machine loaded 7 deep on 2 cores).
+    limit = 5.0
     server = server_factory(workers=1, job_timeout=limit)
     slow = server.submit(slow_request())
     after = server.submit(quick_request())

@@ -128,7 +128,9 @@ def test_jobs_run_to_success_and_write_their_files(make_rig: Callable[..., Rig])
 def test_the_time_limit_fails_a_job_and_the_next_gets_all_of_its_own(
     make_rig: Callable[..., Rig],
 ) -> None:
-    limit = 3.0
+    # Between both jobs: the slow one plans for about 10 s alone, the quick one in under
+    # 1 s (3 s failed the quick one on a machine loaded 7 deep on 2 cores).
+    limit = 5.0
     rig = make_rig(workers=1, job_timeout=limit)
     rig.scheduler.start()
     slow = rig.submit(slow_request())
