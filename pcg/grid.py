@@ -252,7 +252,9 @@ class _PairCodes:
         pair = PAIR_LIMBS.index((l, m))
         return l, m, cell.walls[l], cell.walls[m], cell.pairs[pair].tobytes()
 
-    def request(self, cell: CellConstraints, l: int, m: int, pos_l, pos_m) -> None:
+    def request(
+        self, cell: CellConstraints, l: int, m: int, pos_l: np.ndarray, pos_m: np.ndarray
+    ) -> None:
         """Ask for the table of limbs l < m over (sorted) positions pos_l x pos_m."""
         key = self.key(cell, l, m)
         span = self.spans.get(key)
@@ -397,7 +399,9 @@ class _PairCodes:
         code |= member.astype(np.uint8) << (bit + 5)  # MEMBER_BIT << p
         return code
 
-    def table(self, cell: CellConstraints, l: int, m: int, pos_l, pos_m) -> np.ndarray:
+    def table(
+        self, cell: CellConstraints, l: int, m: int, pos_l: np.ndarray, pos_m: np.ndarray
+    ) -> np.ndarray:
         """Codes (len(pos_l), len(pos_m)) of limbs l < m over positions (requested before)."""
         table, r0, c0 = self.tables[self.key(cell, l, m)]
         return _rows_cols(table, pos_l - r0, pos_m - c0)

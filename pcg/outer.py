@@ -70,7 +70,9 @@ def cell_counts(tunnel: Tunnel, h: float) -> np.ndarray:
     return np.maximum(1, np.ceil(tunnel.length / h - 1e-9)).astype(np.int64)
 
 
-def cover_cells(tunnel: Tunnel, counts: np.ndarray, start: np.ndarray, start_walls) -> CoverCells:
+def cover_cells(
+    tunnel: Tunnel, counts: np.ndarray, start: np.ndarray, start_walls: np.ndarray
+) -> CoverCells:
     """``counts[w]`` equal cells on every wall w, plus the three start point cells."""
     lows, highs, walls = [], [], []
     for w in range(tunnel.n_walls):
@@ -87,7 +89,9 @@ def cover_cells(tunnel: Tunnel, counts: np.ndarray, start: np.ndarray, start_wal
     return CoverCells(lower, upper, wall, regular)
 
 
-def _wall_pair_rows(tunnel: Tunnel, mu: float, wi: np.ndarray, wj: np.ndarray):
+def _wall_pair_rows(
+    tunnel: Tunnel, mu: float, wi: np.ndarray, wj: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The four friction rows of limb pairs on walls (wi[k], wj[k]), as affine functions of
     the two local positions: g_r.d = alpha[k, r] u + beta[k, r] v + gamma[k, r] (K, 4) each,
     with d = (P_j + v t_j) - (P_i + u t_i) and g_r normalised."""
@@ -128,7 +132,9 @@ def pair_slack(
     return out
 
 
-def _rectangle_slack(alpha, beta, gamma, ui, vi) -> np.ndarray:
+def _rectangle_slack(
+    alpha: np.ndarray, beta: np.ndarray, gamma: np.ndarray, ui: np.ndarray, vi: np.ndarray
+) -> np.ndarray:
     """pair_slack of rows with coefficients alpha, beta, gamma (N, 4) and rectangles (N, 2)."""
     u0, u1, v0, v1 = ui[:, 0:1], ui[:, 1:2], vi[:, 0:1], vi[:, 1:2]
     cu = [u0, u1, u0, u1]
@@ -168,7 +174,12 @@ def _slack_threshold(mu: float, radius: float) -> float:
 
 
 def pair_possible(
-    tunnel: Tunnel, mu: float, radius: float, cells: CoverCells, left, right
+    tunnel: Tunnel,
+    mu: float,
+    radius: float,
+    cells: CoverCells,
+    left: np.ndarray,
+    right: np.ndarray,
 ) -> np.ndarray:
     """(P,) bool: cells ``left[i]`` and ``right[i]`` may hold a braced limb pair: different
     walls, within 2R of each other, and a positive best slack over their rectangle. Symmetric
@@ -269,7 +280,11 @@ class CoverBoxes:
 
 
 def enumerate_cover(
-    tunnel: Tunnel, cells: CoverCells, radius: float, indptr, neighbours
+    tunnel: Tunnel,
+    cells: CoverCells,
+    radius: float,
+    indptr: np.ndarray,
+    neighbours: np.ndarray,
 ) -> CoverBoxes:
     """Every box (one cell per limb) with two pairs that may be braced and possible reach."""
     n = cells.lower.shape[0]

@@ -154,7 +154,7 @@ def segment_distances(tunnel: Tunnel) -> np.ndarray:
 
 
 def _segments_cross(a0: np.ndarray, a1: np.ndarray) -> np.ndarray:
-    def orient(p, q, r):
+    def orient(p: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
         return np.sign(
             (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
             - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])

@@ -19,7 +19,7 @@ from .conic import SparseRows
 from .constraints import CORNER_SIGNS, EQUILIBRIUM_MARGIN, box_liftable, cell_constraints
 from .errors import SolverFailure
 from .search import BoxPath
-from .tunnel import Tunnel
+from .tunnel import Tunnel, WallTriple
 
 _SAFETY = 4.0  # the program keeps this many times the certification margins
 
@@ -187,8 +187,10 @@ def _reach_rows(
     return matrix, rhs.reshape(-1)
 
 
-def _certified(tunnel, path: BoxPath, walls, mu, radius) -> bool:
-    memo: dict = {}
+def _certified(
+    tunnel: Tunnel, path: BoxPath, walls: list[WallTriple], mu: float, radius: float
+) -> bool:
+    memo: dict[tuple[int, int, bool], tuple[np.ndarray, np.ndarray] | None] = {}
     for j in range(path.lower.shape[0]):
         cell = cell_constraints(tunnel, walls[j], mu, memo)
         ok = box_liftable(tunnel, cell, radius, path.lower[j : j + 1], path.upper[j : j + 1])[0]
