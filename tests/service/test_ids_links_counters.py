@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -71,7 +70,9 @@ def done(server: Server) -> list[str]:
     return [job["id"] for job in jobs]
 
 
-MISSING = str(uuid.uuid4())
+# A fixed id that no job has (uuid4 ids are random): test ids must be the same in every
+# process that collects them (pytest-xdist).
+MISSING = "9de8e4f8-cee7-491a-9e45-5ee5138050f0"
 JOB_PATHS = ["", "/plan", "/archive.mcap", "/plan.svg", "/view"]
 
 
