@@ -35,7 +35,7 @@ from distributed import Client, LocalCluster, get_task_stream  # noqa: E402
 
 from benchmarks.cases import example_request  # noqa: E402
 from schemas.convert import RequestLimits  # noqa: E402
-from service.executors.dask_job import run_job  # noqa: E402
+from service.executors.dask_job import JobOutcome, JobPlanned, run_job  # noqa: E402
 from service.executors.worker import WorkerConfig  # noqa: E402
 
 MODES: tuple[int | str, ...] = (10, "auto")
@@ -50,11 +50,11 @@ def run(client: Client, job: str, text: str, workers: list[str] | None = None) -
     started = time.perf_counter()
     with get_task_stream(client=client) as stream:
         future = client.submit(run_job, job, 1, text, config, pure=False, workers=workers)
-        out: dict[str, Any] = future.result(timeout=900)
+        out: JobOutcome = future.result(timeout=900)
     wall = time.perf_counter() - started
-    if out["kind"] != "done":
+    if not isinstance(out, JobPlanned):
         raise RuntimeError(f"{job}: {out}")
-    stats = out["result"]["stats"]
+    stats = out.result["stats"]
     seconds = stats["seconds"]
     busy: dict[str, list[float]] = {}
     for task in stream.data:
@@ -67,8 +67,8 @@ def run(client: Client, job: str, text: str, workers: list[str] | None = None) -
         "cells": seconds.get("cells", 0.0) + seconds.get("cubes", 0.0),
         "rest": seconds["total"] - seconds.get("cells", 0.0) - seconds.get("cubes", 0.0),
         "work_units": stats["detail"].get("work_units"),
-        "status": out["result"]["status"],
-        "exchanges": out["result"]["exchanges"],
+        "status": out.result["status"],
+        "exchanges": out.result["exchanges"],
     }
 
 

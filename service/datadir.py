@@ -20,6 +20,8 @@ from pathlib import Path
 
 DB_FILE = "jobs.sqlite3"
 JOBS_DIR = "jobs"
+PLAN_FILE = "plan.json"  # in a job's folder, JOBS_DIR/<job id>/
+ARCHIVE_FILE = "archive.mcap"  # beside it
 RESERVE_FILE = DB_FILE + ".reserve"
 RESERVE_BYTES = 1024 * 1024
 RESERVE_STEP = 64 * 1024  # more than one write of the store needs (a few 4 KiB pages)

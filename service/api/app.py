@@ -1,4 +1,5 @@
-"""The application factory: ``create_app(settings)`` wires store, executor, scheduler and routers.
+"""The application factory: ``create_app(settings)`` wires store, executor, scheduler, retention
+sweeper, margin coordinator and routers; the app's lifespan starts and stops them.
 
 Nothing else happens here; ``pcg serve`` (:mod:`service.cli`) runs the app with uvicorn.
 """
@@ -23,8 +24,11 @@ from service.api.errors import install_error_handlers
 from service.api.head import HeadAsGet
 from service.api.limits import BodySizeLimit
 from service.api.routers import health, jobs, margins, metrics, views, workers
-from service.executors.local import Executor, SpawnPool
+from service.datadir import JOBS_DIR
+from service.executors.base import Executor
+from service.executors.local import SpawnPool
 from service.executors.worker import WorkerConfig
+from service.jobs.margins import MarginCoordinator
 from service.jobs.opening import open_data_dir
 from service.jobs.retention import Policy, Sweeper, tidy_at_startup
 from service.jobs.scheduler import Scheduler
@@ -55,32 +59,39 @@ def create_app(settings: Settings | None = None, opened_store: JobStore | None =
         data_dir = settings.data_dir.resolve()
         store = opened_store or open_data_dir(data_dir)
         # No worker runs yet: whatever a crash left half-written goes now.
-        if removed := tidy_at_startup(store, data_dir / "jobs"):
+        jobs_dir = data_dir / JOBS_DIR
+        if removed := tidy_at_startup(store, jobs_dir):
             log.info("removed %d partial file(s) or folder(s) of unfinished writes", removed)
         sweeper = Sweeper(
             store,
-            data_dir / "jobs",
+            jobs_dir,
             Policy(settings.retention_max_age, settings.retention_max_bytes),
             settings.retention_interval,
         )
         scheduler = Scheduler(
             store,
             _executor(settings),
-            data_dir / "jobs",
+            jobs_dir,
             job_timeout=settings.job_timeout,
             worker_retries=settings.worker_retries,
             shutdown_timeout=settings.shutdown_timeout,
         )
+        coordinator = MarginCoordinator(
+            store, jobs_dir, settings.limits, settings.max_queue, scheduler.notify
+        )
         app.state.settings, app.state.store, app.state.scheduler = settings, store, scheduler
+        app.state.margins = coordinator
         # Before the scheduler runs: its recovery of a previous run's attempts is counted too.
         app.state.metrics = metrics.ServiceMetrics(store, scheduler, data_dir)
         scheduler.start()
         sweeper.start()
+        coordinator.start()
         where = settings.executor if settings.uses_dask else f"{settings.workers} local workers"
         log.info("PCG service ready: jobs run on %s, data in %s", where, data_dir)
         try:
             yield
         finally:
+            coordinator.stop()  # it submits jobs: before the scheduler stops
             sweeper.stop()
             scheduler.stop()
             store.close()

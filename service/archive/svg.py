@@ -20,6 +20,7 @@ from typing import Any
 
 import matplotlib as mpl
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -97,7 +98,7 @@ def _no_gait_text(result: dict[str, Any]) -> str:
     return f"undecided ({str(undecided.get('reason', '')).replace('_', ' ')})"
 
 
-def _draw_blocked(ax: Any, tunnel: Tunnel, reached_walls: list[int]) -> None:
+def _draw_blocked(ax: Axes, tunnel: Tunnel, reached_walls: list[int]) -> None:
     """The proof's reach: walls it touches in green, the walls past the block in red, and the
     frontier (where the region stops) outlined with a "blocked" label (gid ``blocked-<i>``)."""
     for i in range(tunnel.n_walls):
@@ -144,7 +145,7 @@ def _figsize(tunnel: Tunnel, radius: float) -> tuple[float, float]:
     return float(max(w, 3.0) + 1.8), float(max(h, 3.0) + 0.8)
 
 
-def _draw_tunnel(ax: Any, tunnel: Tunnel, radius: float) -> None:
+def _draw_tunnel(ax: Axes, tunnel: Tunnel, radius: float) -> None:
     """Walls as thick lines with a hatched strip on the solid side and a W<i> label."""
     width = 0.08 * radius
     for i in range(tunnel.n_walls):
@@ -187,7 +188,7 @@ def _foothold_labels(steps: Sequence[dict[str, Any]]) -> list[tuple[int, int, in
     return labels
 
 
-def _draw_gait(ax: Any, tunnel: Tunnel, steps: Sequence[dict[str, Any]], radius: float) -> None:
+def _draw_gait(ax: Axes, tunnel: Tunnel, steps: Sequence[dict[str, Any]], radius: float) -> None:
     _draw_postures(ax, steps, radius)
     for k, step in enumerate(steps[1:], start=1):
         limb = step["moved_limb"]
@@ -234,7 +235,7 @@ def _draw_gait(ax: Any, tunnel: Tunnel, steps: Sequence[dict[str, Any]], radius:
     _draw_labels(ax, tunnel, steps, radius)
 
 
-def _draw_labels(ax: Any, tunnel: Tunnel, steps: Sequence[dict[str, Any]], radius: float) -> None:
+def _draw_labels(ax: Axes, tunnel: Tunnel, steps: Sequence[dict[str, Any]], radius: float) -> None:
     placed: list[np.ndarray] = []
     step_ = 0.11 * radius
     for number, k, limb, point in _foothold_labels(steps):
@@ -260,7 +261,7 @@ def _draw_labels(ax: Any, tunnel: Tunnel, steps: Sequence[dict[str, Any]], radiu
         )
 
 
-def _draw_postures(ax: Any, steps: Sequence[dict[str, Any]], radius: float) -> None:
+def _draw_postures(ax: Axes, steps: Sequence[dict[str, Any]], radius: float) -> None:
     """Per step: legs from the reach disc's centre and the disc itself, transparent."""
     ang = np.linspace(0.0, 2.0 * np.pi, 49)
     for k, step in enumerate(steps):
@@ -275,7 +276,7 @@ def _draw_postures(ax: Any, steps: Sequence[dict[str, Any]], radius: float) -> N
         ax.plot(xs, ys, color="#3b4cc0", lw=1.2, alpha=0.0, gid=f"posture-{k}", zorder=2.5)
 
 
-def _draw_terminals(ax: Any, tunnel: Tunnel, request: dict[str, Any], radius: float) -> None:
+def _draw_terminals(ax: Axes, tunnel: Tunnel, request: dict[str, Any], radius: float) -> None:
     for name, key, marker in (("S", "start", "o"), ("T", "target", "s")):
         s = np.asarray(request.get(key, []), dtype=float)
         if s.shape != (3,):

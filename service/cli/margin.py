@@ -48,7 +48,7 @@ from service.cli.common import (
 if TYPE_CHECKING:
     from concurrent.futures import ProcessPoolExecutor
 
-    from schemas.margin import MarginParameter
+    from schemas.margin import MarginParameter, MarginReport, MarginRequest, Probe
 
 VARIED = ("friction", "robot_radius")
 
@@ -153,7 +153,7 @@ def write_plans(directory: Path, vary: str, runs: dict[float, ProbeRun]) -> None
             write_output("--plans", directory / f"{vary}-{value:g}.json", text + "\n")
 
 
-def parse_margin(document: dict[str, Any], args: argparse.Namespace) -> Any:
+def parse_margin(document: dict[str, Any], args: argparse.Namespace) -> MarginRequest:
     """The MarginRequest of the command line, or UsageError naming the field: the base request
     must be valid as it stands (schema, limits and the planner's input checks)."""
     from schemas.errors import field_errors
@@ -204,8 +204,8 @@ class ProbeFailed(Exception):
 
 
 def run_margin(
-    margin: Any, workers: int, mcap_dir: str | None, memory_mb: int | None = None
-) -> tuple[Any, dict[float, Any]]:
+    margin: MarginRequest, workers: int, mcap_dir: str | None, memory_mb: int | None = None
+) -> tuple[MarginReport, dict[float, ProbeRun]]:
     """Probe until pcg.margin.next_values has nothing left; the report and every probe's run."""
     from pcg.margin import next_values
     from schemas.margin import (
@@ -396,7 +396,7 @@ def refused_verdict(refused: str) -> str:
     return f"NOT traversable (refused: {one_line(refused, 160)})"
 
 
-def report_lines(report: Any) -> list[str]:
+def report_lines(report: MarginReport) -> list[str]:
     """The ranges, the thresholds and the report's message."""
     lines = [f"{r.status:<11} [{r.low:g}, {r.high:g}]" for r in report.ranges]
     if report.thresholds:
@@ -406,7 +406,7 @@ def report_lines(report: Any) -> list[str]:
     return lines
 
 
-def break_probe(report: Any) -> Any | None:
+def break_probe(report: MarginReport) -> Probe | None:
     """The impassable probe that shows where the design breaks: in friction (monotone) the
     highest proven one; otherwise the one next to the first threshold (else the first one next
     to a traversable probe, else the highest); proofs are preferred to refused probes."""
@@ -431,7 +431,7 @@ def break_probe(report: Any) -> Any | None:
 
 
 def write_break_svg(
-    path: Path, document: dict[str, Any], report: Any, runs: dict[float, ProbeRun]
+    path: Path, document: dict[str, Any], report: MarginReport, runs: dict[float, ProbeRun]
 ) -> None:
     """The plan picture of :func:`break_probe` (its proof's reach highlighted), or of the base
     request's tunnel with a note when no probe was impassable."""

@@ -1,11 +1,11 @@
-"""The Dask-cluster executor: the :class:`~service.executors.local.Executor` interface on a cluster.
+"""The Dask-cluster executor: the :class:`~service.executors.base.Executor` interface on a cluster.
 
 ``pcg serve --executor tcp://HOST:8786`` keeps the job store and the job files on the API
 server and runs each attempt as one task, :func:`service.executors.dask_job.run_job`, whose
-cells fan out over every worker. The task returns the plan result and the archive bytes; this
-module writes the files. Progress arrives as structured events (``Client.subscribe_topic``); a
-cancel sets the attempt's :class:`distributed.Event`, which the task watches, and cancels its
-future.
+cells fan out over every worker. The task returns the plan result, the archive bytes and the
+job's summary (:class:`~service.executors.dask_job.JobPlanned`); this module writes the files.
+Progress arrives as structured events (``Client.subscribe_topic``); a cancel sets the attempt's
+:class:`distributed.Event`, which the task watches, and cancels its future.
 
 Nothing of a job stays on the scheduler once it has ended: the only shared object is the cancel
 Event, set only for a task that has started (one that has not is stopped by cancelling its
@@ -42,10 +42,9 @@ from typing import Any
 from distributed import Client, Event, Future, KilledWorker
 
 from service.atomic import job_folder, write_bytes_atomic, write_json_atomic
-from service.datadir import discard_job_files
-from service.executors.dask_job import TOPIC, cancel_event_name, job_key, run_job
-from service.executors.local import Event as TaskEvent
-from service.executors.local import (
+from service.datadir import ARCHIVE_FILE, PLAN_FILE, discard_job_files
+from service.executors.base import Event as TaskEvent
+from service.executors.base import (
     Executor,
     Task,
     TaskDone,
@@ -54,13 +53,16 @@ from service.executors.local import (
     TaskStarted,
     WorkerInfo,
 )
-from service.executors.worker import (
-    ARCHIVE_FILE,
-    PLAN_FILE,
-    WorkerConfig,
-    planning_mode,
-    storage_failure,
+from service.executors.dask_job import (
+    TOPIC,
+    JobFailed,
+    JobOutcome,
+    JobPlanned,
+    cancel_event_name,
+    job_key,
+    run_job,
 )
+from service.executors.worker import WorkerConfig, storage_failure
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +76,7 @@ _LIVE = {"running", "connecting"}
 class _Run:
     task: Task
     key: str
-    future: Future[Any] | None
+    future: Future[JobOutcome] | None
     worker: str | None = None  # the worker running it (from its start event)
     fetching: bool = False
 
@@ -84,6 +86,50 @@ class _Worker:
     nthreads: int
     pid: int | None
     first_seen: float
+
+
+# What the control thread and Dask's threads tell the scheduler thread, through the inbox.
+
+
+@dataclass(frozen=True)
+class _Connected:
+    client: Client
+
+
+@dataclass(frozen=True)
+class _ConnectFailed:
+    error: str
+
+
+@dataclass(frozen=True)
+class _ClusterEvent:
+    """A job task's structured event on :data:`TOPIC` (``Worker.log_event`` carries plain data
+    through the Dask scheduler: a dict with ``kind``, ``job_id``, ``attempt`` and its fields)."""
+
+    msg: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class _FutureDone:
+    """The future of the task ``key`` ended in some way (done, error, cancelled)."""
+
+    key: str
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    """How the attempt of the task ``key`` ended."""
+
+    key: str
+    event: TaskDone | TaskFailed
+
+
+@dataclass(frozen=True)
+class _WorkersSeen:
+    cluster: dict[str, _Worker]
+
+
+_Inbox = _Connected | _ConnectFailed | _ClusterEvent | _FutureDone | _Outcome | _WorkersSeen
 
 
 class DaskExecutor(Executor):
@@ -102,7 +148,7 @@ class DaskExecutor(Executor):
         self._connect_timeout = connect_timeout
         self._result_timeout = result_timeout
         self._drain_timeout = drain_timeout
-        self._inbox: queue.Queue[tuple[Any, ...] | None] = queue.Queue()
+        self._inbox: queue.Queue[_Inbox | None] = queue.Queue()  # None: a wake-up
         self._control = ThreadPoolExecutor(1, thread_name_prefix="pcg-dask-control")
         self._client: Client | None = None
         self._connecting = False
@@ -142,12 +188,12 @@ class DaskExecutor(Executor):
             )
             client.subscribe_topic(TOPIC, self._on_cluster_event)
         except Exception as exc:
-            self._inbox.put(("connect_failed", f"{type(exc).__name__}: {exc}"))
+            self._inbox.put(_ConnectFailed(f"{type(exc).__name__}: {exc}"))
         else:
-            self._inbox.put(("connected", client))
+            self._inbox.put(_Connected(client))
 
-    def _on_cluster_event(self, event: tuple[float, Any]) -> None:
-        self._inbox.put(("cluster", event[1]))
+    def _on_cluster_event(self, event: tuple[float, dict[str, Any]]) -> None:
+        self._inbox.put(_ClusterEvent(event[1]))
 
     def shutdown(self, timeout: float) -> list[Task]:
         interrupted = [run.task for run in self._runs.values()]
@@ -192,10 +238,10 @@ class DaskExecutor(Executor):
         except Exception as exc:
             lost = client is None or client.status != "running"  # a crash, retried; else a bug
             error = f"could not submit to the Dask scheduler: {exc}"
-            self._inbox.put(("outcome", key, TaskFailed(task.job_id, task.attempt, error, lost)))
+            self._inbox.put(_Outcome(key, TaskFailed(task.job_id, task.attempt, error, lost)))
             return
         # Called on a Dask thread when the task ends in any way (done, error, cancelled).
-        run.future.add_done_callback(lambda _, key=key: self._inbox.put(("done", key)))
+        run.future.add_done_callback(lambda _, key=key: self._inbox.put(_FutureDone(key)))
         self._publish()
 
     def cancel(self, job_id: str) -> bool:
@@ -276,40 +322,37 @@ class DaskExecutor(Executor):
             pass
         return events
 
-    def _take(self, item: tuple[Any, ...] | None, events: list[TaskEvent]) -> None:
-        if item is None:
-            return
-        kind = item[0]
-        if kind == "cluster":
-            self._cluster_event(item[1], events)
-        elif kind == "done":
-            run = self._run_of(item[1])
+    def _take(self, item: _Inbox | None, events: list[TaskEvent]) -> None:
+        if isinstance(item, _ClusterEvent):
+            self._cluster_event(item.msg, events)
+        elif isinstance(item, _FutureDone):
+            run = self._run_of(item.key)
             if run is not None and not run.fetching:
                 run.fetching = True
                 self._control.submit(self._fetch, run)
-        elif kind == "outcome":
-            run = self._run_of(item[1])
+        elif isinstance(item, _Outcome):
+            run = self._run_of(item.key)
             if run is not None:
                 del self._runs[run.task.job_id]
-                events.append(item[2])
+                events.append(item.event)
                 self._publish()
-        elif kind == "workers":
+        elif isinstance(item, _WorkersSeen):
             self._refreshing = False
-            gone = self._cluster.keys() - item[1].keys()
+            gone = self._cluster.keys() - item.cluster.keys()
             if gone:
                 log.info("Dask worker(s) left the cluster: %s", ", ".join(sorted(gone)))
                 with self._info_lock:
                     self._workers_gone += len(gone)
-            self._cluster = item[1]
+            self._cluster = item.cluster
             self._publish()
-        elif kind == "connected":
-            self._connecting, self._client = False, item[1]
+        elif isinstance(item, _Connected):
+            self._connecting, self._client = False, item.client
             self._cluster = {}  # until the next refresh: no slots on a cluster we have not seen
             log.info("connected to the Dask scheduler at %s", self._address)
-        elif kind == "connect_failed":
+        elif isinstance(item, _ConnectFailed):
             self._connecting = False
             self._next_connect = time.monotonic() + RECONNECT_WAIT
-            log.warning("cannot reach the Dask scheduler at %s (%s)", self._address, item[1])
+            log.warning("cannot reach the Dask scheduler at %s (%s)", self._address, item.error)
 
     def _run_of(self, key: str) -> _Run | None:
         for run in self._runs.values():
@@ -347,8 +390,9 @@ class DaskExecutor(Executor):
     def _fetch(self, run: _Run) -> None:
         """Control thread: turn a finished future into a TaskDone / TaskFailed event."""
         task, future = run.task, run.future
-        if future is None:  # "done" comes only from a submitted future
+        if future is None:  # _FutureDone comes only from a submitted future
             return
+        event: TaskDone | TaskFailed
         try:
             if future.status == "finished":
                 event = self._outcome(task, future.result(timeout=self._result_timeout))
@@ -368,33 +412,24 @@ class DaskExecutor(Executor):
             event = TaskFailed(task.job_id, task.attempt, error, crashed=True)
         finally:
             future.release()
-        self._inbox.put(("outcome", run.key, event))
+        self._inbox.put(_Outcome(run.key, event))
 
-    def _outcome(self, task: Task, out: dict[str, Any]) -> TaskEvent:
-        if out.get("kind") == "failed":
-            return TaskFailed(task.job_id, task.attempt, str(out.get("error")))
-        if out.get("kind") != "done":  # it stopped without our asking: as if its worker died
+    def _outcome(self, task: Task, out: JobOutcome) -> TaskDone | TaskFailed:
+        if isinstance(out, JobFailed):
+            return TaskFailed(task.job_id, task.attempt, out.error)
+        if not isinstance(out, JobPlanned):  # it stopped without our asking: as if its worker died
             error = "the task was stopped on the cluster"
             return TaskFailed(task.job_id, task.attempt, error, crashed=True)
-        result = out["result"]
         job_dir = Path(task.job_dir)
         try:
             job_folder(job_dir)
-            write_json_atomic(job_dir / PLAN_FILE, result)
-            if out.get("archive") is not None:
-                write_bytes_atomic(job_dir / ARCHIVE_FILE, out["archive"])
+            write_json_atomic(job_dir / PLAN_FILE, out.result)
+            if out.archive is not None:
+                write_bytes_atomic(job_dir / ARCHIVE_FILE, out.archive)
         except OSError as exc:
             discard_job_files(job_dir)  # no plan without its archive, no partial file
             return TaskFailed(task.job_id, task.attempt, storage_failure(exc))
-        summary = {
-            "result_status": result["status"],
-            "exchanges": result["exchanges"],
-            "archive_error": out.get("archive_error"),
-            "seconds": out.get("seconds"),
-            "planning_seconds": out.get("planning_seconds"),
-            "mode": planning_mode(result),
-        }
-        return TaskDone(task.job_id, task.attempt, summary)
+        return TaskDone(task.job_id, task.attempt, out.summary)
 
     # --- housekeeping (scheduler thread) --------------------------------------------------
 
@@ -442,4 +477,4 @@ class DaskExecutor(Executor):
             client.subscribe_topic(TOPIC, self._on_cluster_event)
         except Exception as exc:
             log.warning("could not list the Dask workers: %s", exc)
-        self._inbox.put(("workers", cluster))
+        self._inbox.put(_WorkersSeen(cluster))

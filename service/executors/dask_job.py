@@ -11,7 +11,8 @@
   behind its search (seconds), while the cluster's other threads sit idle;
 - stops when the server sets the job's cancel :class:`distributed.Event`, or when the scheduler
   releases the task (its future cancelled, or the API server gone): :class:`CancelWatch`;
-- returns the plan result and the MCAP archive bytes, so a worker never needs the server's data
+- returns :class:`JobPlanned` (the plan result, the MCAP archive bytes and the job's summary),
+  :class:`JobFailed` or :class:`JobCanceled`, so a worker never needs the server's data
   directory: the server writes the files.
 
 Run workers with one thread each (``dask worker --nthreads 1``; more processes with
@@ -29,28 +30,57 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from types import TracebackType
+from typing import TYPE_CHECKING, Any
 
-from distributed import Client, Event, KilledWorker, get_client, get_worker, secede, wait
+from dask.typing import Key
+from distributed import Client, Event, KilledWorker, Worker, get_client, get_worker, secede, wait
 
 from pcg.errors import Cancelled
+from pcg.model import PlanOutput
+from service.datadir import ARCHIVE_FILE
+from service.executors.base import JobSummary
 from service.executors.worker import (
-    ARCHIVE_FILE,
     WorkerConfig,
     describe_failure,
     load_problem,
     write_job_archive,
 )
 
+if TYPE_CHECKING:  # pcg.pipeline pulls in the solvers: imported where a job runs
+    from pcg.fanout import ChunkResult
+    from pcg.pipeline import Mapper
+
 log = logging.getLogger(__name__)
 
 TOPIC = "pcg-jobs"
-Mapper = Callable[[Callable[..., Any], list[tuple[Any, ...]]], list[Any]]
 _WAIT_STEP = 0.25  # seconds between cancel checks while the cells are solved elsewhere
 # One cube program solve at a time per worker process (see the module docstring).
 _SOLVER_LOCK = threading.Lock()
+
+
+@dataclass(frozen=True)
+class JobPlanned:
+    """The job planned: its plan result (JSON), its archive (None: ``summary.archive_error``)."""
+
+    result: dict[str, Any]
+    archive: bytes | None
+    summary: JobSummary
+
+
+@dataclass(frozen=True)
+class JobFailed:
+    error: str
+
+
+@dataclass(frozen=True)
+class JobCanceled:
+    """The job stopped at the server's request (or nobody wanted its result any more)."""
+
+
+JobOutcome = JobPlanned | JobFailed | JobCanceled
 
 
 def job_key(job_id: str, attempt: int) -> str:
@@ -61,13 +91,8 @@ def cancel_event_name(job_id: str, attempt: int) -> str:
     return f"pcg-cancel-{job_id}-{attempt}"
 
 
-def run_job(job_id: str, attempt: int, request_json: str, config: WorkerConfig) -> dict[str, Any]:
-    """Plan one request on this worker; returns ``{"kind": "done" | "failed" | "canceled"}``.
-
-    ``done`` carries ``result`` (the plan result JSON), ``archive`` (the MCAP bytes, or None
-    with ``archive_error`` saying why), ``seconds`` and ``planning_seconds`` (without the
-    archive); ``failed`` carries ``error``.
-    """
+def run_job(job_id: str, attempt: int, request_json: str, config: WorkerConfig) -> JobOutcome:
+    """Plan one request on this worker."""
     from pcg.pipeline import plan
     from schemas.convert import output_to_result
 
@@ -101,42 +126,41 @@ def run_job(job_id: str, attempt: int, request_json: str, config: WorkerConfig) 
                 problem = replace(problem, options=replace(problem.options, workers=threads))
                 mapper = _fanout(client, watch)
             output = plan(problem, progress, mapper)
-        result = output_to_result(output).model_dump(mode="json")
+        plan_result = output_to_result(output)
+        result = plan_result.model_dump(mode="json")
         planned = time.monotonic() - started
         emit("progress", stage="archive", fraction=1.0)
         archive, archive_error = _archive_bytes(request, output, result, job_id, attempt, planned)
     except Cancelled:
-        return {"kind": "canceled"}
+        return JobCanceled()
     except KilledWorker as exc:
-        return {"kind": "failed", "error": f"Dask workers kept dying while solving cells ({exc})"}
+        return JobFailed(f"Dask workers kept dying while solving cells ({exc})")
     except Exception as exc:
-        return {"kind": "failed", "error": describe_failure(exc, job_id)}
+        return JobFailed(describe_failure(exc, job_id))
     finally:
         emit("end", canceled=watch.cancelled)
-    return {
-        "kind": "done",
-        "result": result,
-        "archive": archive,
-        "archive_error": archive_error,
-        "seconds": round(time.monotonic() - started, 3),
-        "planning_seconds": round(planned, 3),
-    }
+    summary = JobSummary.of(plan_result, archive_error, time.monotonic() - started, planned)
+    return JobPlanned(result, archive, summary)
 
 
-def solve_cells(fn: Callable[..., Any], *args: Any) -> Any:
+def solve_cells(fn: Callable[..., ChunkResult], *args: Any) -> ChunkResult:
     """One work unit of a job (``pcg.fanout.solve_triples``), one at a time per process."""
     with _SOLVER_LOCK:
         return fn(*args)
 
 
-def _solve_here(fn: Callable[..., Any], args_list: list[tuple[Any, ...]]) -> list[Any]:
+def _solve_here(
+    fn: Callable[..., ChunkResult], args_list: list[tuple[Any, ...]]
+) -> list[ChunkResult]:
     return [solve_cells(fn, *args) for args in args_list]
 
 
 def _fanout(client: Client, watch: CancelWatch) -> Mapper:
     """A ``mapper`` for :func:`pcg.pipeline.plan` that runs each work unit as a cluster task."""
 
-    def mapper(fn: Callable[..., Any], args_list: list[tuple[Any, ...]]) -> list[Any]:
+    def mapper(
+        fn: Callable[..., ChunkResult], args_list: list[tuple[Any, ...]]
+    ) -> list[ChunkResult]:
         with watch.uninterruptible():
             futures = [client.submit(solve_cells, fn, *args, pure=False) for args in args_list]
             try:
@@ -155,7 +179,7 @@ def _fanout(client: Client, watch: CancelWatch) -> Mapper:
     return mapper
 
 
-def _released(worker: Any, key: Any) -> bool:
+def _released(worker: Worker, key: Key) -> bool:
     """Whether the scheduler let go of this task: its future was cancelled, or its client (the
     API server) is gone. The worker keeps running a released task to its end otherwise."""
     try:
@@ -176,7 +200,7 @@ def _cluster_threads(client: Client) -> int:
 
 def _archive_bytes(
     request: dict[str, Any],
-    output: Any,
+    output: PlanOutput,
     result: dict[str, Any],
     job_id: str,
     attempt: int,
@@ -220,7 +244,12 @@ class CancelWatch:
         threading.Thread(target=self._watch, name="pcg-cancel-watch", daemon=True).start()
         return self
 
-    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
         with self._lock:
             self._over.set()
             injected = self._injected

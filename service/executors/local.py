@@ -1,14 +1,9 @@
-"""Executors run planning tasks outside the server's event loop and report back as events.
+"""The local executor: :class:`SpawnPool` runs tasks on worker processes of this machine.
 
-:class:`Executor` is the small interface the scheduler uses (submit, cancel, poll events,
-worker list, shutdown); :class:`SpawnPool` implements it with long-lived worker processes
-started with the ``spawn`` method, one task at a time each, talking over a pipe. A worker that
-dies (killed, out of memory, a crashing solver) costs only its own task: the pool reports that
-task as crashed and starts a replacement. :class:`service.executors.dask_cluster.DaskExecutor`
-implements the same interface on a Dask cluster.
-
-A pool is driven from one thread (the scheduler's); only :meth:`Executor.wake` and
-:meth:`Executor.workers` may be called from other threads.
+It implements :class:`service.executors.base.Executor` with long-lived worker processes started
+with the ``spawn`` method, one task at a time each, talking over a pipe (the messages of
+:mod:`service.executors.worker`). A worker that dies (killed, out of memory, a crashing solver)
+costs only its own task: the pool reports that task as crashed and starts a replacement.
 """
 
 from __future__ import annotations
@@ -20,115 +15,22 @@ import signal
 import socket
 import threading
 import time
-from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from multiprocessing.process import BaseProcess
-from typing import Any
 
-from service.executors.worker import WorkerConfig, worker_main
+from service.executors.base import (
+    Event,
+    Executor,
+    Task,
+    TaskFailed,
+    TaskProgress,
+    TaskStarted,
+    WorkerInfo,
+)
+from service.executors.worker import FromWorker, StopWorker, WorkerConfig, WorkerReady, worker_main
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class Task:
-    """One attempt at one job: the request JSON text and the directory for its files."""
-
-    job_id: str
-    attempt: int
-    request: str
-    job_dir: str
-
-
-@dataclass(frozen=True)
-class TaskStarted:
-    """The task runs on ``worker`` (pid@host, or a Dask worker's address). On a cluster a
-    second one for the same attempt means the cluster runs it again (its worker was lost)."""
-
-    job_id: str
-    attempt: int
-    worker: str
-
-
-@dataclass(frozen=True)
-class TaskProgress:
-    job_id: str
-    attempt: int
-    stage: str
-    fraction: float
-
-
-@dataclass(frozen=True)
-class TaskDone:
-    """The task wrote its plan; ``summary`` holds result_status, exchanges, archive_error."""
-
-    job_id: str
-    attempt: int
-    summary: dict[str, Any]
-
-
-@dataclass(frozen=True)
-class TaskFailed:
-    """The task raised (``crashed`` False) or its worker process died (``crashed`` True)."""
-
-    job_id: str
-    attempt: int
-    error: str
-    crashed: bool = False
-
-
-Event = TaskStarted | TaskProgress | TaskDone | TaskFailed
-
-
-@dataclass(frozen=True)
-class WorkerInfo:
-    pid: int | None
-    alive: bool
-    job_id: str | None
-    started_at: float
-    address: str | None = None  # a Dask worker's address (None for a local process)
-    ready_at: float | None = None  # when it reported ready (None while it starts)
-
-
-class Executor(ABC):
-    """Runs tasks; reports their progress and outcome as events from :meth:`poll`."""
-
-    @abstractmethod
-    def start(self) -> None:
-        """Start the workers (call from the thread that will drive the executor)."""
-
-    @abstractmethod
-    def free_slots(self) -> int:
-        """How many tasks can be submitted now and start at once (on workers ready for them)."""
-
-    @abstractmethod
-    def submit(self, task: Task) -> None:
-        """Start ``task`` on a free worker (only when :meth:`free_slots` > 0)."""
-
-    @abstractmethod
-    def cancel(self, job_id: str) -> bool:
-        """Stop the task of ``job_id`` if it runs; no further events come for it."""
-
-    @abstractmethod
-    def poll(self, timeout: float) -> list[Event]:
-        """Wait up to ``timeout`` seconds for events (returns early on :meth:`wake`)."""
-
-    @abstractmethod
-    def wake(self) -> None:
-        """Interrupt a :meth:`poll` in progress (thread-safe)."""
-
-    @abstractmethod
-    def workers(self) -> list[WorkerInfo]:
-        """A snapshot of the workers (thread-safe)."""
-
-    @abstractmethod
-    def shutdown(self, timeout: float) -> list[Task]:
-        """Stop every worker within about ``timeout`` seconds; returns the interrupted tasks."""
-
-    def restarts(self) -> int:
-        """Workers replaced since :meth:`start` (died, or stopped to end a task) (thread-safe)."""
-        return 0
 
 
 @dataclass
@@ -206,7 +108,7 @@ class SpawnPool(Executor):
                 continue
             if slot.task is None and slot.conn is not None:
                 try:
-                    slot.conn.send(("stop",))
+                    slot.conn.send(StopWorker())
                 except OSError:
                     slot.process.terminate()
             else:
@@ -240,7 +142,7 @@ class SpawnPool(Executor):
                 pid = slot.process.pid if slot.process else None
                 self._started.append(TaskStarted(task.job_id, task.attempt, f"{pid}@{self._host}"))
                 try:
-                    slot.conn.send(("run", task.job_id, task.attempt, task.request, task.job_dir))
+                    slot.conn.send(task)
                 except OSError as exc:
                     # The worker just died; its sentinel reports the task as crashed.
                     log.warning("could not hand job %s to worker: %s", task.job_id, exc)
@@ -296,7 +198,7 @@ class SpawnPool(Executor):
 
     def poll(self, timeout: float) -> list[Event]:
         self._respawn_due()
-        waitables: list[Any] = [self._wake_r]
+        waitables: list[Connection | int] = [self._wake_r]
         for slot in self._slots:
             if slot.process is not None and slot.conn is not None:
                 waitables += [slot.conn, slot.process.sentinel]
@@ -329,23 +231,16 @@ class SpawnPool(Executor):
         except (EOFError, OSError):
             pass  # the worker is gone; its sentinel reports it
 
-    def _handle(self, slot: _Slot, msg: tuple[Any, ...], events: list[Event]) -> None:
-        kind = msg[0]
-        if kind == "ready":
+    def _handle(self, slot: _Slot, msg: FromWorker, events: list[Event]) -> None:
+        if isinstance(msg, WorkerReady):
             slot.ready, slot.failures, slot.ready_at = True, 0, time.time()
             return
-        job_id, attempt = msg[1], msg[2]
         task = slot.task
-        if task is None or task.job_id != job_id or task.attempt != attempt:
+        if task is None or task.job_id != msg.job_id or task.attempt != msg.attempt:
             return  # a message from a task this pool has already given up on
-        if kind == "progress":
-            events.append(TaskProgress(job_id, attempt, str(msg[3]), float(msg[4])))
-        elif kind == "done":
-            slot.task = None
-            events.append(TaskDone(job_id, attempt, dict(msg[3])))
-        elif kind == "failed":
-            slot.task = None
-            events.append(TaskFailed(job_id, attempt, str(msg[3])))
+        if not isinstance(msg, TaskProgress):
+            slot.task = None  # done or failed: the worker is free again
+        events.append(msg)
 
     def _died(self, slot: _Slot, events: list[Event]) -> None:
         if slot.process is None:

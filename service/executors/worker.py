@@ -1,11 +1,12 @@
 """The code that runs inside a worker process: plan one request, write its files, report.
 
-A worker is a long-lived ``spawn`` process started by :class:`service.executors.local.SpawnPool`. It
-receives ``("run", job_id, attempt, request_json, job_dir)`` messages over its pipe and answers
-with ``progress`` messages, then exactly one ``done`` or ``failed`` message per task. The plan
-result goes to ``<job_dir>/plan.json`` and the MCAP archive to ``<job_dir>/archive.mcap``, both
-written atomically (temporary file, then rename), so a killed worker never leaves half a file
-under the final name (:mod:`service.atomic`).
+A worker is a long-lived ``spawn`` process started by :class:`service.executors.local.SpawnPool`.
+Over its pipe it says :class:`WorkerReady` once, then receives a :class:`~.base.Task` at a time
+(or :class:`StopWorker`) and answers with :class:`~.base.TaskProgress` messages, then exactly one
+:class:`~.base.TaskDone` or :class:`~.base.TaskFailed` per task. The plan result goes to
+``<job_dir>/plan.json`` and the MCAP archive to ``<job_dir>/archive.mcap``
+(:mod:`service.datadir`), both written atomically (temporary file, then rename), so a killed
+worker never leaves half a file under the final name (:mod:`service.atomic`).
 """
 
 from __future__ import annotations
@@ -24,16 +25,32 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
+from pcg.model import PlanInput, PlanOutput
 from schemas.convert import RequestLimits
 from service.atomic import job_folder, write_json_atomic
-from service.datadir import discard_job_files
+from service.datadir import ARCHIVE_FILE, PLAN_FILE, discard_job_files
+from service.executors.base import JobSummary, Task, TaskDone, TaskFailed, TaskProgress
 from service.logs import LogFormat, configure_logging, job_context
 
 log = logging.getLogger(__name__)
 
-PLAN_FILE = "plan.json"
-ARCHIVE_FILE = "archive.mcap"
 _PR_SET_PDEATHSIG = 1
+
+
+@dataclass(frozen=True)
+class WorkerReady:
+    """The worker's imports are done: it takes tasks from now on."""
+
+    pid: int
+
+
+@dataclass(frozen=True)
+class StopWorker:
+    """Leave at once (sent to an idle worker at shutdown)."""
+
+
+FromWorker = WorkerReady | TaskProgress | TaskDone | TaskFailed
+ToWorker = Task | StopWorker
 
 
 @dataclass(frozen=True)
@@ -59,20 +76,18 @@ def worker_main(conn: Connection, parent_pid: int, config: WorkerConfig) -> None
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
     warm_up()
 
-    conn.send(("ready", os.getpid()))
+    conn.send(WorkerReady(os.getpid()))
     while True:
         try:
-            msg = conn.recv()
+            msg: ToWorker = conn.recv()
         except (EOFError, OSError):
             return
-        if msg[0] == "stop":
+        if isinstance(msg, StopWorker):
             logging.shutdown()
             os._exit(0)  # nothing to clean up; skips seconds of interpreter teardown
-        if msg[0] == "run":
-            _, job_id, attempt, request, job_dir = msg
-            with job_context(job_id):
-                reply = run_task(conn, parent_pid, config, job_id, attempt, request, Path(job_dir))
-            conn.send(reply)
+        with job_context(msg.job_id):
+            reply = run_task(conn, parent_pid, config, msg)
+        conn.send(reply)
 
 
 def warm_up() -> None:
@@ -95,17 +110,13 @@ def warm_up() -> None:
 
 
 def run_task(
-    conn: Connection,
-    parent_pid: int,
-    config: WorkerConfig,
-    job_id: str,
-    attempt: int,
-    request_json: str,
-    job_dir: Path,
-) -> tuple[Any, ...]:
-    """Plan one request; returns the ``done`` or ``failed`` message for the server."""
+    conn: Connection, parent_pid: int, config: WorkerConfig, task: Task
+) -> TaskDone | TaskFailed:
+    """Plan one request; returns the message that ends the task for the server."""
     from pcg.pipeline import plan
     from schemas.convert import output_to_result
+
+    job_id, attempt, job_dir = task.job_id, task.attempt, Path(task.job_dir)
 
     last_time, last_stage = 0.0, ""
 
@@ -116,17 +127,18 @@ def run_task(
         now = time.monotonic()
         if stage != last_stage or now - last_time >= config.progress_interval:
             last_time, last_stage = now, stage
-            conn.send(("progress", job_id, attempt, stage, float(fraction)))
+            conn.send(TaskProgress(job_id, attempt, stage, float(fraction)))
 
     started = time.monotonic()
     try:
-        request, problem = load_problem(request_json, config)
+        request, problem = load_problem(task.request, config)
         output = plan(problem, progress)
-        result = output_to_result(output).model_dump(mode="json")
+        plan_result = output_to_result(output)
+        result = plan_result.model_dump(mode="json")
         job_folder(job_dir)
         write_json_atomic(job_dir / PLAN_FILE, result)
         seconds = time.monotonic() - started
-        conn.send(("progress", job_id, attempt, "archive", 1.0))
+        conn.send(TaskProgress(job_id, attempt, "archive", 1.0))
         archive_error = write_job_archive(
             job_dir / ARCHIVE_FILE, request, output, result, job_id, attempt, seconds
         )
@@ -134,26 +146,14 @@ def run_task(
         # Only the writes raise OSError (planning does no I/O). A job whose files could not be
         # stored fails, and keeps none of them: no plan without its archive, no partial file.
         discard_job_files(job_dir)
-        return ("failed", job_id, attempt, storage_failure(exc))
+        return TaskFailed(job_id, attempt, storage_failure(exc))
     except Exception as exc:
-        return ("failed", job_id, attempt, describe_failure(exc, job_id))
-    summary = {
-        "result_status": result["status"],
-        "exchanges": result["exchanges"],
-        "archive_error": archive_error,
-        "seconds": round(time.monotonic() - started, 3),
-        "planning_seconds": round(seconds, 3),
-        "mode": planning_mode(result),
-    }
-    return ("done", job_id, attempt, summary)
+        return TaskFailed(job_id, attempt, describe_failure(exc, job_id))
+    summary = JobSummary.of(plan_result, archive_error, time.monotonic() - started, seconds)
+    return TaskDone(job_id, attempt, summary)
 
 
-def planning_mode(result: dict[str, Any]) -> str:
-    """``automatic`` (``cubes_per_cell: "auto"``) or ``literal`` (the paper's p), for metrics."""
-    return "automatic" if result.get("stats", {}).get("mode") == "auto" else "literal"
-
-
-def load_problem(request_json: str, config: WorkerConfig) -> tuple[dict[str, Any], Any]:
+def load_problem(request_json: str, config: WorkerConfig) -> tuple[dict[str, Any], PlanInput]:
     """The request document and its validated planner input (raises on invalid input)."""
     from schemas.convert import request_to_input
     from schemas.request import PlanRequest
@@ -188,7 +188,7 @@ def describe_failure(exc: Exception, job_id: str) -> str:
 def write_job_archive(
     path: Path,
     request: dict[str, Any],
-    output: Any,
+    output: PlanOutput,
     result: dict[str, Any],
     job_id: str,
     attempt: int,

@@ -43,7 +43,7 @@ from schemas.margin import (
     probe_undecided,
 )
 from schemas.request import PlanRequest
-from service.executors.worker import PLAN_FILE
+from service.datadir import PLAN_FILE
 from service.jobs.store import JobRecord, JobStore, MarginRecord, ProbeRecord, QueueFull
 
 log = logging.getLogger(__name__)

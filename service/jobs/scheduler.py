@@ -29,7 +29,7 @@ from typing import Literal
 
 from schemas.jobs import AttemptOutcome, JobStatus
 from service.datadir import is_disk_full, tidy_job_dir
-from service.executors.local import (
+from service.executors.base import (
     Event,
     Executor,
     Task,
@@ -310,14 +310,14 @@ class Scheduler:
             stands = self._store.succeed(
                 item.job_id,
                 item.attempt,
-                str(s["result_status"]),
-                None if s.get("exchanges") is None else int(s["exchanges"]),
-                s.get("archive_error"),
-                mode=s.get("mode"),
-                planning_seconds=s.get("planning_seconds"),
+                s.result_status,
+                s.exchanges,
+                s.archive_error,
+                mode=s.mode,
+                planning_seconds=s.planning_seconds,
             )
             if stands:
-                log.info("job %s succeeded (%s)", item.job_id, s.get("result_status"))
+                log.info("job %s succeeded (%s)", item.job_id, s.result_status)
             # Not when the job was canceled (or deleted) before its success could be stored.
             self._tidy(item.job_id, keep_results=stands)
         elif isinstance(item, TaskFailed) and item.crashed:

@@ -19,9 +19,10 @@ from conftest import quick_request, slow_request, wait_until
 
 from schemas.convert import RequestLimits
 from schemas.jobs import AttemptOutcome, JobStatus
-from service.datadir import RESERVE_BYTES, RESERVE_FILE
-from service.executors.local import Executor, SpawnPool
-from service.executors.worker import ARCHIVE_FILE, PLAN_FILE, WorkerConfig
+from service.datadir import ARCHIVE_FILE, PLAN_FILE, RESERVE_BYTES, RESERVE_FILE
+from service.executors.base import Executor
+from service.executors.local import SpawnPool
+from service.executors.worker import WorkerConfig
 from service.jobs.scheduler import ORPHAN_ERROR, RECONCILE_SECONDS, TIME_LIMIT_ERROR, Scheduler
 from service.jobs.store import JobRecord, JobStore
 

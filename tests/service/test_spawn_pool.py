@@ -11,8 +11,10 @@ import pytest
 from conftest import quick_request, slow_request
 
 from schemas.convert import RequestLimits
-from service.executors.local import Event, SpawnPool, Task, TaskDone, TaskFailed, TaskProgress
-from service.executors.worker import PLAN_FILE, WorkerConfig
+from service.datadir import PLAN_FILE
+from service.executors.base import Event, Task, TaskDone, TaskFailed, TaskProgress
+from service.executors.local import SpawnPool
+from service.executors.worker import WorkerConfig
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -70,6 +72,11 @@ def test_a_starting_worker_gets_no_task(pool: SpawnPool, tmp_path: Path) -> None
     events = _drive(pool, lambda ev: any(isinstance(e, TaskDone | TaskFailed) for e in ev), 60.0)
     (done,) = [e for e in events if isinstance(e, TaskDone | TaskFailed)]
     assert isinstance(done, TaskDone) and done.job_id == "quick", done
-    assert done.summary["result_status"] == "found"
-    assert (tmp_path / "quick" / PLAN_FILE).is_file()
+    assert done.summary.result_status == "found"
+    # The summary the store records says what the plan file says.
+    plan = json.loads((tmp_path / "quick" / PLAN_FILE).read_text())
+    assert plan["exchanges"] is not None and done.summary.exchanges == plan["exchanges"]
+    assert done.summary.mode == ("automatic" if plan["stats"]["mode"] == "auto" else "literal")
+    assert done.summary.archive_error is None
+    assert 0 < done.summary.planning_seconds <= done.summary.seconds
     assert not (tmp_path / "slow" / PLAN_FILE).exists()

@@ -36,7 +36,7 @@ from service.api.params import (
     not_found,
     queue_full,
 )
-from service.executors.worker import ARCHIVE_FILE, PLAN_FILE
+from service.datadir import ARCHIVE_FILE, PLAN_FILE
 from service.jobs.store import AttemptRecord, IdempotencyConflict, JobRecord, QueueFull
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])

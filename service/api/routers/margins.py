@@ -2,7 +2,7 @@
 
 ``POST /v1/margins`` checks the margin request (its base plan request as ``POST /v1/jobs``
 would: schema, deployment limits, the precheck), commits the margin and answers 202; the
-:class:`~service.jobs.margins.MarginCoordinator` (started with this router's lifespan) submits
+:class:`~service.jobs.margins.MarginCoordinator` (started by the app factory) submits
 its probes round by round and builds the report.
 """
 
@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import AsyncIterator
-from contextlib import asynccontextmanager
 from datetime import UTC, datetime
 from typing import Annotated, Any
 from uuid import UUID
 
-from fastapi import APIRouter, Depends, FastAPI, HTTPException, Query, Request, Response
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response
 
 from pcg.errors import InvalidRequest
 from pcg.validate import validate
@@ -51,28 +49,7 @@ from service.jobs.margins import MarginCoordinator, ProbeAnswer, probe_answer
 from service.jobs.store import IdempotencyConflict, JobStore, MarginRecord, QueueFull
 from service.settings import Settings
 
-
-@asynccontextmanager
-async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-    """Runs inside the app's own lifespan (FastAPI merges an included router's), so the store
-    and scheduler exist; the coordinator stops before they do."""
-    settings: Settings = app.state.settings
-    coordinator = MarginCoordinator(
-        app.state.store,
-        settings.data_dir.resolve() / "jobs",
-        settings.limits,
-        settings.max_queue,
-        app.state.scheduler.notify,
-    )
-    app.state.margins = coordinator
-    coordinator.start()
-    try:
-        yield
-    finally:
-        coordinator.stop()
-
-
-router = APIRouter(prefix="/v1/margins", tags=["margins"], lifespan=lifespan)
+router = APIRouter(prefix="/v1/margins", tags=["margins"])
 
 
 def _coordinator(request: Request) -> MarginCoordinator:

@@ -19,7 +19,7 @@ from schemas.jobs import JobStatus
 from service.api.deps import SchedulerDep, StoreDep
 from service.api.params import ResourceId, canonical_id, not_found
 from service.atomic import job_folder, write_bytes_atomic
-from service.executors.worker import PLAN_FILE
+from service.datadir import PLAN_FILE
 from service.jobs.store import JobRecord
 
 router = APIRouter(prefix="/v1/jobs", tags=["views"])
