@@ -103,10 +103,27 @@ class _ConnectFailed:
 
 @dataclass(frozen=True)
 class _ClusterEvent:
-    """A job task's structured event on :data:`TOPIC` (``Worker.log_event`` carries plain data
-    through the Dask scheduler: a dict with ``kind``, ``job_id``, ``attempt`` and its fields)."""
+    """A job task's ``start``, ``progress`` or ``end`` on :data:`TOPIC`. ``Worker.log_event``
+    carries plain data through the Dask scheduler, so the task sends a dict (``emit`` in
+    :func:`~service.executors.dask_job.run_job`), read back here."""
 
-    msg: dict[str, Any]
+    kind: str
+    job_id: str
+    attempt: int
+    worker: str  # start: the worker's address
+    stage: str  # progress
+    fraction: float
+
+    @classmethod
+    def read(cls, msg: dict[str, Any]) -> _ClusterEvent:
+        return cls(
+            kind=str(msg.get("kind")),
+            job_id=str(msg.get("job_id")),
+            attempt=int(msg.get("attempt", -1)),
+            worker=str(msg.get("worker")),
+            stage=str(msg.get("stage")),
+            fraction=float(msg.get("fraction", 0)),
+        )
 
 
 @dataclass(frozen=True)
@@ -193,7 +210,7 @@ class DaskExecutor(Executor):
             self._inbox.put(_Connected(client))
 
     def _on_cluster_event(self, event: tuple[float, dict[str, Any]]) -> None:
-        self._inbox.put(_ClusterEvent(event[1]))
+        self._inbox.put(_ClusterEvent.read(event[1]))
 
     def shutdown(self, timeout: float) -> list[Task]:
         interrupted = [run.task for run in self._runs.values()]
@@ -324,7 +341,7 @@ class DaskExecutor(Executor):
 
     def _take(self, item: _Inbox | None, events: list[TaskEvent]) -> None:
         if isinstance(item, _ClusterEvent):
-            self._cluster_event(item.msg, events)
+            self._cluster_event(item, events)
         elif isinstance(item, _FutureDone):
             run = self._run_of(item.key)
             if run is not None and not run.fetching:
@@ -360,32 +377,30 @@ class DaskExecutor(Executor):
                 return run
         return None
 
-    def _cluster_event(self, msg: dict[str, Any], events: list[TaskEvent]) -> None:
-        job_id, attempt = str(msg.get("job_id")), int(msg.get("attempt", -1))
+    def _cluster_event(self, event: _ClusterEvent, events: list[TaskEvent]) -> None:
+        job_id, attempt = event.job_id, event.attempt
         key = job_key(job_id, attempt)
-        if msg.get("kind") == "end" and self._draining.pop(key, None) is not None:
+        if event.kind == "end" and self._draining.pop(key, None) is not None:
             log.info("%s stopped on the cluster", key)
             self._forget_event(key)
             return
         run = self._runs.get(job_id)
         if run is None or run.key != key:
             return
-        if msg.get("kind") == "start":
+        if event.kind == "start":
             if run.worker is not None:
                 log.warning(
                     "job %s attempt %d: worker %s was lost; the cluster runs it again on %s",
                     job_id,
                     attempt,
                     run.worker,
-                    msg.get("worker"),
+                    event.worker,
                 )
-            run.worker = str(msg.get("worker"))
+            run.worker = event.worker
             events.append(TaskStarted(job_id, attempt, run.worker))
             self._publish()
-        elif msg.get("kind") == "progress":
-            events.append(
-                TaskProgress(job_id, attempt, str(msg.get("stage")), float(msg.get("fraction", 0)))
-            )
+        elif event.kind == "progress":
+            events.append(TaskProgress(job_id, attempt, event.stage, event.fraction))
 
     def _fetch(self, run: _Run) -> None:
         """Control thread: turn a finished future into a TaskDone / TaskFailed event."""
