@@ -55,6 +55,7 @@ from service.executors.base import (
 )
 from service.executors.dask_job import (
     TOPIC,
+    JobEvent,
     JobFailed,
     JobOutcome,
     JobPlanned,
@@ -102,31 +103,6 @@ class _ConnectFailed:
 
 
 @dataclass(frozen=True)
-class _ClusterEvent:
-    """A job task's ``start``, ``progress`` or ``end`` on :data:`TOPIC`. ``Worker.log_event``
-    carries plain data through the Dask scheduler, so the task sends a dict (``emit`` in
-    :func:`~service.executors.dask_job.run_job`), read back here."""
-
-    kind: str
-    job_id: str
-    attempt: int
-    worker: str  # start: the worker's address
-    stage: str  # progress
-    fraction: float
-
-    @classmethod
-    def read(cls, msg: dict[str, Any]) -> _ClusterEvent:
-        return cls(
-            kind=str(msg.get("kind")),
-            job_id=str(msg.get("job_id")),
-            attempt=int(msg.get("attempt", -1)),
-            worker=str(msg.get("worker")),
-            stage=str(msg.get("stage")),
-            fraction=float(msg.get("fraction", 0)),
-        )
-
-
-@dataclass(frozen=True)
 class _FutureDone:
     """The future of the task ``key`` ended in some way (done, error, cancelled)."""
 
@@ -146,7 +122,7 @@ class _WorkersSeen:
     cluster: dict[str, _Worker]
 
 
-_Inbox = _Connected | _ConnectFailed | _ClusterEvent | _FutureDone | _Outcome | _WorkersSeen
+_Inbox = _Connected | _ConnectFailed | JobEvent | _FutureDone | _Outcome | _WorkersSeen
 
 
 class DaskExecutor(Executor):
@@ -210,7 +186,7 @@ class DaskExecutor(Executor):
             self._inbox.put(_Connected(client))
 
     def _on_cluster_event(self, event: tuple[float, dict[str, Any]]) -> None:
-        self._inbox.put(_ClusterEvent.read(event[1]))
+        self._inbox.put(JobEvent.read(event[1]))
 
     def shutdown(self, timeout: float) -> list[Task]:
         interrupted = [run.task for run in self._runs.values()]
@@ -340,7 +316,7 @@ class DaskExecutor(Executor):
         return events
 
     def _take(self, item: _Inbox | None, events: list[TaskEvent]) -> None:
-        if isinstance(item, _ClusterEvent):
+        if isinstance(item, JobEvent):
             self._cluster_event(item, events)
         elif isinstance(item, _FutureDone):
             run = self._run_of(item.key)
@@ -377,7 +353,7 @@ class DaskExecutor(Executor):
                 return run
         return None
 
-    def _cluster_event(self, event: _ClusterEvent, events: list[TaskEvent]) -> None:
+    def _cluster_event(self, event: JobEvent, events: list[TaskEvent]) -> None:
         job_id, attempt = event.job_id, event.attempt
         key = job_key(job_id, attempt)
         if event.kind == "end" and self._draining.pop(key, None) is not None:

@@ -4,7 +4,8 @@
 :func:`job_key`. The job task
 
 - reports ``start``, ``progress`` and ``end`` as structured events on :data:`TOPIC`
-  (``Worker.log_event``; the API server subscribes to the topic);
+  (``Worker.log_event``; the API server subscribes to the topic and reads them as
+  :class:`JobEvent`);
 - secedes from the worker's thread pool at once (``distributed.secede``) and submits the cells of
   the tunnel as ``solve_cells`` tasks, which hold the worker threads. A job is a coordinator plus
   its serial stages: if it held a thread, the cells of other jobs sent to its worker would wait
@@ -81,6 +82,31 @@ class JobCanceled:
 
 
 JobOutcome = JobPlanned | JobFailed | JobCanceled
+
+
+@dataclass(frozen=True)
+class JobEvent:
+    """A job task's ``start``, ``progress`` or ``end`` on :data:`TOPIC`, as the server reads it.
+    ``Worker.log_event`` carries plain data through the Dask scheduler, so :func:`run_job` sends
+    a dict (its ``emit``) and the server reads it back with :meth:`read`."""
+
+    kind: str
+    job_id: str
+    attempt: int
+    worker: str  # start: the worker's address
+    stage: str  # progress
+    fraction: float
+
+    @classmethod
+    def read(cls, msg: dict[str, Any]) -> JobEvent:
+        return cls(
+            kind=str(msg.get("kind")),
+            job_id=str(msg.get("job_id")),
+            attempt=int(msg.get("attempt", -1)),
+            worker=str(msg.get("worker")),
+            stage=str(msg.get("stage")),
+            fraction=float(msg.get("fraction", 0)),
+        )
 
 
 def job_key(job_id: str, attempt: int) -> str:
