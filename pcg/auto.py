@@ -147,20 +147,23 @@ def corridor_attempt(
     max_boxes: int,
     shorter_than: int,
     check: Callable[[], None] | None = None,
+    memory_boxes: int | None = None,
 ) -> tuple[_Attempt, int | None]:
     """Plan on a corridor's inner grid (pcg.corridor) with footpad floor ``floor``: the
     attempt (its gait widened, if the search found one of fewer than ``shorter_than``
     exchanges) and its boxes (None: more than ``max_boxes``, and no attempt's boxes). May
-    raise LevelOutOfTime from ``check``."""
+    raise LevelOutOfTime from ``check``. ``memory_boxes`` (default ``max_grid_boxes``): the
+    boxes memory leaves this level, the enumeration's own guard."""
     t0 = time.perf_counter()
-    # Enumerated up to the grid's own limit (its memory guard counts the boxes before the
-    # corridor's filter), then held to ``max_boxes``.
+    # Enumerated up to what memory allows (the guard counts the boxes before the corridor's
+    # filter), then held to ``max_boxes``.
+    limit = levels.problem.options.max_grid_boxes if memory_boxes is None else memory_boxes
     boxes = enumerate_boxes(
         levels.tunnel,
         [levels.sets[i] for i in levels.usable],
         inner.grids,
         float(levels.problem.robot_radius),
-        levels.problem.options.max_grid_boxes,
+        limit,
         check,
         within=inner,
     )

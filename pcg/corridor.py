@@ -146,8 +146,13 @@ class InnerGrid:
         return inside
 
     def touched(self, index: np.ndarray) -> np.ndarray:
-        """Sorted distinct cover-box keys of inner boxes (cell indices (K, 3))."""
-        return np.unique(self._keys(index))
+        """Sorted distinct cover-box keys of inner boxes of the corridor (cell indices (K, 3)).
+        Marked among the corridor's sorted keys rather than sorted themselves: the boxes come
+        grouped by wall triple, so their keys are nearly sorted and the look-ups cheap."""
+        keys = self.corridor.keys
+        marked = np.zeros(keys.shape[0], bool)
+        marked[np.searchsorted(keys, self._keys(index))] = True
+        return keys[marked]
 
     def _keys(self, index: np.ndarray) -> np.ndarray:
         n = np.int64(self.corridor.cells.lower.shape[0])

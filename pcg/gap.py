@@ -11,9 +11,9 @@ turn, each where the other says it matters:
   which raises the bound (or leaves it).
 
 It stops when the gait meets the bound (``optimal``), when a budget would be exceeded
-(``box_budget``: the inner boxes, or the cover's next level; ``time_budget``), when a finer
-inner level reaches no corridor box the coarser one did not (``no_new_boxes``), or at the
-cover's last level (``max_levels``).
+(``box_budget``: the inner boxes, the boxes alive at once, or the cover's next level;
+``time_budget``), when a finer inner level reaches no corridor box the coarser one did not
+(``no_new_boxes``), or at the cover's last level (``max_levels``).
 """
 
 from __future__ import annotations
@@ -70,8 +70,12 @@ def close_gap(
 ) -> GapOutcome:
     """Refine ``run``'s gait and ``cover``'s bound towards each other (see the module).
     ``next_cover_level(exchanges, cover)`` refines the cover by at most one level for the
-    shortest gait known; ``inner_box_budget`` bounds the inner boxes of all rounds."""
+    shortest gait known; ``inner_box_budget`` bounds the inner boxes of all rounds. A round
+    also keeps the boxes alive at once within ``max_grid_boxes`` (the planner's own bound on
+    memory): its boxes and those of the levels still held (the planner's chosen level, for
+    the output, and the shortest corridor gait's) at most that many."""
     best = run.chosen
+    alive_limit = run.levels.problem.options.max_grid_boxes
     assert best.path is not None
     tolerance = run.tolerance * (1 - 1e-6)
     known = best.exchanges  # the shortest gait found, whatever its segments' widths
@@ -80,6 +84,9 @@ def close_gap(
     spent = 0
     previous: tuple[int, np.ndarray] | None = None  # cover level and touched cover boxes
     last: tuple[int, float] | None = None  # the last round's boxes and corridor volume
+    # The corridor is kept while its cover level and the gait it shortens stay the same.
+    corridor: Corridor | None = None
+    corridor_of: tuple[CoverLevel | None, int] = (None, 0)
     for _ in range(MAX_ROUNDS):
         if out.cover.lower_bound is not None and out.cover.lower_bound >= out.chosen.exchanges:
             out.stopped = "optimal"
@@ -88,14 +95,17 @@ def close_gap(
         if level is None or level.grid is None:
             out.stopped = out.cover.stopped or "max_levels"
             return out
-        corridor = Corridor.of(level, known)
+        if corridor is None or corridor_of[0] is not level or corridor_of[1] != known:
+            corridor, corridor_of = Corridor.of(level, known), (level, known)
         cell = min(cell, level.resolution)
         needs = run.levels.needs(NEEDS_RATIO * cell, best.floor)
         inner = corridor.inner_grid(cell, needs, best.floor)
         # The boxes to expect, from the last round's density of boxes in its corridor's volume
         # (a level that would not fit is not enumerated: the budget counts boxes, not time).
         volume = corridor.boxes * (level.resolution / cell) ** 3
-        if last is not None and last[0] * volume / last[1] > inner_box_budget - spent:
+        held = _boxes_held(run.chosen, out.chosen)
+        room = min(inner_box_budget - spent, alive_limit - held)
+        if room <= 0 or (last is not None and last[0] * volume / last[1] > room):
             out.rounds.append(_round(level, corridor, cell, None, None))
             out.stopped = "box_budget"
             return out
@@ -106,9 +116,10 @@ def close_gap(
                 inner,
                 best.floor,
                 run.stats,
-                inner_box_budget - spent,
+                room,
                 known,
                 clock.check,
+                alive_limit - held,
             )
         except LevelOutOfTime:
             out.stopped = "time_budget"
@@ -139,6 +150,12 @@ def close_gap(
             out.cover = next_cover_level(known, out.cover)
     out.stopped = "max_rounds"
     return out
+
+
+def _boxes_held(*attempts: auto._Attempt) -> int:
+    """Boxes of the distinct levels the attempts hold (an attempt without its level: none)."""
+    held = {id(a): a.boxes for a in attempts if a.boxes is not None}
+    return sum(int(boxes.index.shape[0]) for boxes in held.values())
 
 
 def _round(

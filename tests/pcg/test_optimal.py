@@ -10,6 +10,8 @@ the independent checker, certificate included.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -130,3 +132,23 @@ def test_the_shorter_gait_says_whether_it_meets_the_tolerance(fraction):
     assert narrowest >= detail["narrowest_segment"] * (1 - 1e-9)
     assert detail["tolerance_met"] == (narrowest >= fraction * radius * (1 - 1e-6))
     assert "shorter_gait_below_tolerance" not in detail["gap"]
+
+
+def test_the_corridor_rounds_keep_the_boxes_alive_within_max_grid_boxes():
+    """A round's boxes and the levels still held (the planner's chosen level, kept for the
+    output) stay within max_grid_boxes, the planner's bound on memory: at 1 million, the
+    paper example's second round (about 0.8 million boxes beside the planner's 0.4 million)
+    is not enumerated, and the plan keeps the planner's gait with a valid bound."""
+    limit = 1_000_000
+    problem = request_to_input(with_mode(example("paper"), "auto"), workers=0)
+    options = dataclasses.replace(problem.options, max_grid_boxes=limit)
+    out = plan(dataclasses.replace(problem, options=options))
+    levels = out.stats.detail["grid_levels"]
+    held = next(lv["boxes"] for lv in levels if lv["exchanges"] == out.exchanges)
+    gap = out.stats.detail["gap"]
+    assert gap["stopped"] == "box_budget"
+    assert [r["boxes"] is None for r in gap["rounds"]] == [False, True]
+    for round_ in gap["rounds"]:
+        assert round_["boxes"] is None or round_["boxes"] + held <= limit
+    assert out.status == "found" and out.certificate is not None
+    assert out.certificate.lower_bound <= out.exchanges
