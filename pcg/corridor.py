@@ -138,11 +138,16 @@ class InnerGrid:
         allowed = self.corridor.allowed.get(walls)
         if allowed is None:
             return np.zeros(tuple(len(c) for c in cells), bool)
-        found = [allowed.local(a, self.cover_cells(a, cells[a])) for a in range(3)]
-        where = [np.where(ok, at, 0) for at, ok in found]
-        inside = allowed.table[np.ix_(*where)]
-        inside &= found[0][1][:, None, None] & found[1][1][None, :, None]
-        inside &= found[2][1][None, None, :]
+        parents = [self.cover_cells(a, cells[a]) for a in range(3)]
+        if not all(p.size and bool(np.all(p[1:] >= p[:-1])) for p in parents):
+            return _looked_up(allowed, parents)
+        # A wall's cells in order lie in its cover cells in order: the table of the distinct
+        # cover cells, each repeated over its run of inner cells (a gather over the whole
+        # product costs several times more).
+        runs = [np.flatnonzero(np.diff(p, prepend=p[0] - 1)) for p in parents]
+        inside = _looked_up(allowed, [p[r] for p, r in zip(parents, runs, strict=True)])
+        for a, (p, r) in enumerate(zip(parents, runs, strict=True)):
+            inside = np.repeat(inside, np.diff(r, append=p.size), axis=a)
         return inside
 
     def touched(self, index: np.ndarray) -> np.ndarray:
@@ -158,6 +163,15 @@ class InnerGrid:
         n = np.int64(self.corridor.cells.lower.shape[0])
         c = [self.cover_cells(a, index[:, a]) for a in range(3)]
         return (c[0] * n + c[1]) * n + c[2]
+
+
+def _looked_up(allowed: TripleCells, cover: list[np.ndarray]) -> np.ndarray:
+    """Which products of the limbs' cover cells ``cover`` are corridor boxes (a dense table)."""
+    found = [allowed.local(a, cover[a]) for a in range(3)]
+    inside = allowed.table[np.ix_(*[np.where(ok, at, 0) for at, ok in found])]
+    inside &= found[0][1][:, None, None] & found[1][1][None, :, None]
+    inside &= found[2][1][None, None, :]
+    return inside
 
 
 def _nested_grids(

@@ -79,7 +79,12 @@ def close_gap(
     assert best.path is not None
     tolerance = run.tolerance * (1 - 1e-6)
     known = best.exchanges  # the shortest gait found, whatever its segments' widths
-    cell = math.inf  # the first inner level has the cover's cells
+    # The first inner level's cells are at most half the planner's: the planner's level
+    # searched the whole tunnel at its cells, and a corridor level of the cover's cells (3/4
+    # of the planner's on the paper example, the bend and winding30 and 60) found no shorter
+    # gait on any of them (its boxes cost 13% of winding60's plan).
+    first_cell = best.h / 2
+    cell = math.inf
     out = GapOutcome(best, cover, "")
     spent = 0
     previous: tuple[int, np.ndarray] | None = None  # cover level and touched cover boxes
@@ -98,6 +103,8 @@ def close_gap(
         if corridor is None or corridor_of[0] is not level or corridor_of[1] != known:
             corridor, corridor_of = Corridor.of(level, known), (level, known)
         cell = min(cell, level.resolution)
+        while cell > first_cell:
+            cell /= 2
         needs = run.levels.needs(NEEDS_RATIO * cell, best.floor)
         inner = corridor.inner_grid(cell, needs, best.floor)
         # The boxes to expect, from the last round's density of boxes in its corridor's volume

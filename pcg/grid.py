@@ -531,13 +531,18 @@ def _group_boxes(
     if sum(counts) > room:
         return None
     if int(np.prod(shape)) <= DENSE_TABLE_LIMIT:
-        if len(members) == 1:
+        if len(members) == 1 and within is not None:
+            # The part keeps a few of the table's products (a corridor: about 1 in 8 on the
+            # paper example): their codes are looked up, not computed over the whole table.
+            local = np.nonzero(within.table(cell.walls, cells))
+            code = t01[local[0], local[1]] | t02[local[0], local[2]] | t12[local[1], local[2]]
+            held = _in_set(code, members[0][1]) & CODE_MAYBE[code]
+            local, code = tuple(q[held] for q in local), code[held]
+        elif len(members) == 1:
             # Codes of every box of the set's table (one byte each), no lookup per box.
             every = t01[:, :, None] | t02[:, None, :] | t12[None, :, :]
             inside = _in_set(every, members[0][1])
             inside &= CODE_MAYBE[every]
-            if within is not None:
-                inside &= within.table(cell.walls, cells)
             local = np.nonzero(inside)
             code = every[inside]
         else:

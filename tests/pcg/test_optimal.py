@@ -137,8 +137,8 @@ def test_the_shorter_gait_says_whether_it_meets_the_tolerance(fraction):
 def test_the_corridor_rounds_keep_the_boxes_alive_within_max_grid_boxes():
     """A round's boxes and the levels still held (the planner's chosen level, kept for the
     output) stay within max_grid_boxes, the planner's bound on memory: at 1 million, the
-    paper example's second round (about 0.8 million boxes beside the planner's 0.4 million)
-    is not enumerated, and the plan keeps the planner's gait with a valid bound."""
+    paper example's first round (about 0.8 million boxes beside the planner's 0.4 million)
+    is refused, and the plan keeps the planner's gait with a valid bound."""
     limit = 1_000_000
     problem = request_to_input(with_mode(example("paper"), "auto"), workers=0)
     options = dataclasses.replace(problem.options, max_grid_boxes=limit)
@@ -147,7 +147,7 @@ def test_the_corridor_rounds_keep_the_boxes_alive_within_max_grid_boxes():
     held = next(lv["boxes"] for lv in levels if lv["exchanges"] == out.exchanges)
     gap = out.stats.detail["gap"]
     assert gap["stopped"] == "box_budget"
-    assert [r["boxes"] is None for r in gap["rounds"]] == [False, True]
+    assert gap["rounds"][-1]["boxes"] is None
     for round_ in gap["rounds"]:
         assert round_["boxes"] is None or round_["boxes"] + held <= limit
     assert out.status == "found" and out.certificate is not None
