@@ -41,8 +41,10 @@ from typing import Any
 
 import httpx
 
+from schemas.jobs import JobStatus
+
 ROOT = Path(__file__).resolve().parent.parent
-FINISHED = {"succeeded", "failed", "canceled"}
+FINISHED = {status.value for status in JobStatus if status.finished}
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 # The floor sits this far below the free space seen at start: room for the run's own job files
 # and for whatever else writes to the disk meanwhile. With less free space than twice this, the

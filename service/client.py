@@ -26,7 +26,9 @@ from typing import Any
 
 import httpx
 
-FINISHED = frozenset({"succeeded", "failed", "canceled"})
+from schemas.jobs import JobStatus
+
+FINISHED = frozenset(status.value for status in JobStatus if status.finished)
 RETRIED_STATUS = frozenset({429, 502, 503, 504})
 """Answers that say "later": a full queue, a server starting or stopping, a proxy without it."""
 

@@ -19,12 +19,14 @@ from typing import Any
 import httpx
 import pytest
 
+from schemas.jobs import JobStatus
+
 ROOT = Path(__file__).resolve().parents[2]
 for entry in (ROOT, ROOT / "tests"):
     if str(entry) not in sys.path:
         sys.path.insert(0, str(entry))
 
-FINISHED = {"succeeded", "failed", "canceled"}
+FINISHED = {status.value for status in JobStatus if status.finished}
 
 
 def wait_until(

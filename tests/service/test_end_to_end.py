@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from conftest import example, quick_request
+from conftest import FINISHED, example, quick_request
 from plan_checker import assert_valid_plan
 
 from schemas.jobs import Job
@@ -26,7 +26,7 @@ def test_submit_poll_and_fetch_plan(server_factory):
     def done(j):
         if j["status"] == "running":
             stages.add(j["progress"]["stage"])
-        return j["status"] in {"succeeded", "failed", "canceled"}
+        return j["status"] in FINISHED
 
     job = server.wait(job["id"], done, timeout=90, interval=0.05)
     assert job["status"] == "succeeded", job

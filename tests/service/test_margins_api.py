@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import Server, wait_until
+from conftest import FINISHED, Server, wait_until
 from plan_checker import assert_valid_plan
 
 pytestmark = pytest.mark.timeout(600)
@@ -47,8 +47,6 @@ CONE = {
 MARGIN = {"request": CONE, "vary": "friction", "range": [0.4, 0.7], "precision": 0.25, "levels": 2}
 """Round 0 probes 0.4 (a proof) and 0.7 (a gait) side by side, round 1 bisects at 0.525 (a
 proof; on the grid of precision / 4), and 0.525-0.7 is within the precision."""
-
-FINISHED = {"succeeded", "failed", "canceled"}
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import ROOT, Server, wait_until
+from conftest import FINISHED, ROOT, Server, wait_until
 from test_margins_api import CONE, MARGIN
 
 pytestmark = pytest.mark.timeout(300)
@@ -31,7 +31,6 @@ PROOFS = {**MARGIN, "range": [0.4, 0.55], "precision": 0.15, "levels": 2}
 """Two proofs of no path (0.4 and 0.55), each a small plan job."""
 SLOW = {**MARGIN, "range": [0.6, 0.64], "precision": 0.01, "levels": 2}
 """Just above the threshold: long gaits, the probe jobs run for a while."""
-FINISHED = {"succeeded", "failed", "canceled"}
 
 
 @pytest.fixture(scope="module")

@@ -240,7 +240,7 @@ def _find(store: StoreDep, job_id: str) -> JobRecord:
 
 
 def _not_ready(record: JobRecord, what: str) -> str:
-    if record.status in (JobStatus.queued, JobStatus.running):
+    if not record.status.finished:
         return f"the job is {record.status.value}; its {what} is available once it has succeeded"
     if record.status == JobStatus.succeeded:
         return f"the job succeeded but its {what} is not written yet"
