@@ -71,6 +71,10 @@ def test_time_limit_fails_the_job(server_factory):
     server = server_factory(workers=1, job_timeout=limit)
     slow = server.submit(slow_request())
     after = server.submit(quick_request())
+    # Behind the slow job on the one worker, the quick one is still queued: no plan yet.
+    resp = server.client.get(f"/v1/jobs/{after['id']}/plan")
+    assert resp.status_code == 409
+    assert resp.json()["detail"] == "the job is queued; its plan is available once it has succeeded"
     job = server.wait(slow["id"], timeout=LOADED)
     assert job["status"] == "failed" and job["error"] == "time limit exceeded", job
     # The limit counts from the job's start on a ready worker; it is stopped soon after.
