@@ -72,7 +72,8 @@ def test_time_limit_fails_the_job(server_factory):
     limit = 5.0
     server = server_factory(workers=1, job_timeout=limit)
     slow = server.submit(slow_request())
-    after = server.submit(quick_request())
+    # Without the certificate: the quick job must stay far below the limit on a loaded machine.
+    after = server.submit({**quick_request(), "certify": "off"})
     # Behind the slow job on the one worker, the quick one is still queued: no plan yet.
     resp = server.client.get(f"/v1/jobs/{after['id']}/plan")
     assert resp.status_code == 409

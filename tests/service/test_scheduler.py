@@ -135,7 +135,8 @@ def test_the_time_limit_fails_a_job_and_the_next_gets_all_of_its_own(
     rig = make_rig(workers=1, job_timeout=limit)
     rig.scheduler.start()
     slow = rig.submit(slow_request())
-    quick = rig.submit(quick_request())
+    # Without the certificate: the quick job must stay far below the limit on a loaded machine.
+    quick = rig.submit({**quick_request(), "certify": "off"})
     job = rig.finished(slow)
     assert job.status == JobStatus.failed and job.error == TIME_LIMIT_ERROR, job
     assert job.started_at is not None and job.finished_at is not None
