@@ -19,6 +19,7 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -45,9 +46,10 @@ def _output(run: subprocess.CompletedProcess[str]) -> str:
     return run.stdout + run.stderr
 
 
-def test_pcg_check_hook_fails_a_commit_of_an_impassable_design(tmp_path):
-    manifest = ROOT / ".pre-commit-hooks.yaml"
-    env = {
+def _git_env(tmp_path: Path) -> dict[str, str]:
+    """The environment of a design repository's git and pre-commit: no outer GIT_ or PCG_
+    variables, a pre-commit home of its own, a committer."""
+    return {
         **{k: v for k, v in os.environ.items() if not k.startswith(("GIT_", "PCG_"))},
         "PRE_COMMIT_HOME": str(tmp_path / "pre-commit-home"),
         "GIT_AUTHOR_NAME": "t",
@@ -55,12 +57,10 @@ def test_pcg_check_hook_fails_a_commit_of_an_impassable_design(tmp_path):
         "GIT_COMMITTER_NAME": "t",
         "GIT_COMMITTER_EMAIL": "t@example.invalid",
     }
-    validated = _run([str(BIN / "pre-commit"), "validate-manifest", str(manifest)], ROOT, env)
-    assert validated.returncode == 0, validated.stdout + validated.stderr
-    (hook,) = yaml.safe_load(manifest.read_text())
-    assert hook["id"] == "pcg-check" and hook["entry"] == "pcg check"
-    assert hook["language"] == "python" and hook["files"] == r"(?i)\.(tunnel\.json|dxf)$"
 
+
+def _design_repo(tmp_path: Path, hook: dict[str, Any]) -> Path:
+    """A folder whose .pre-commit-config.yaml runs ``hook`` with this venv's pcg."""
     repo = tmp_path / "designs"
     repo.mkdir()
     local_hook = {
@@ -70,6 +70,19 @@ def test_pcg_check_hook_fails_a_commit_of_an_impassable_design(tmp_path):
     }
     config = {"repos": [{"repo": "local", "hooks": [local_hook]}]}
     (repo / ".pre-commit-config.yaml").write_text(yaml.safe_dump(config))
+    return repo
+
+
+def test_pcg_check_hook_fails_a_commit_of_an_impassable_design(tmp_path):
+    manifest = ROOT / ".pre-commit-hooks.yaml"
+    env = _git_env(tmp_path)
+    validated = _run([str(BIN / "pre-commit"), "validate-manifest", str(manifest)], ROOT, env)
+    assert validated.returncode == 0, validated.stdout + validated.stderr
+    (hook,) = yaml.safe_load(manifest.read_text())
+    assert hook["id"] == "pcg-check" and hook["entry"] == "pcg check"
+    assert hook["language"] == "python" and hook["files"] == r"(?i)\.(tunnel\.json|dxf)$"
+
+    repo = _design_repo(tmp_path, hook)
     (repo / "notes.txt").write_text("not a design: the hook skips it\n")
     (repo / "good.tunnel.json").write_text(json.dumps(GOOD))
     assert _run(["git", "init", "-q"], repo, env).returncode == 0
@@ -97,24 +110,9 @@ def test_pcg_check_hook_fails_a_commit_of_an_impassable_design(tmp_path):
 
 
 def test_pcg_check_hook_checks_drawings_with_their_sidecars(tmp_path):
-    env = {
-        **{k: v for k, v in os.environ.items() if not k.startswith(("GIT_", "PCG_"))},
-        "PRE_COMMIT_HOME": str(tmp_path / "pre-commit-home"),
-        "GIT_AUTHOR_NAME": "t",
-        "GIT_AUTHOR_EMAIL": "t@example.invalid",
-        "GIT_COMMITTER_NAME": "t",
-        "GIT_COMMITTER_EMAIL": "t@example.invalid",
-    }
+    env = _git_env(tmp_path)
     (hook,) = yaml.safe_load((ROOT / ".pre-commit-hooks.yaml").read_text())
-    repo = tmp_path / "designs"
-    repo.mkdir()
-    local_hook = {
-        **{k: hook[k] for k in ("id", "name", "files", "require_serial")},
-        "entry": hook["entry"].replace("pcg", str(BIN / "pcg"), 1),
-        "language": "system",
-    }
-    config = {"repos": [{"repo": "local", "hooks": [local_hook]}]}
-    (repo / ".pre-commit-config.yaml").write_text(yaml.safe_dump(config))
+    repo = _design_repo(tmp_path, hook)
     assert _run(["git", "init", "-q"], repo, env).returncode == 0
     assert _run([str(BIN / "pre-commit"), "install"], repo, env).returncode == 0
 
