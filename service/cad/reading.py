@@ -301,12 +301,19 @@ def _posture(
     document[name] = [float(f"{foot.s * reading.units.factor:.12g}") for foot in feet]
 
 
-def _points(value: Any, name: str) -> PosturePoints:
-    ok = isinstance(value, list) and len(value) == 3
-    ok = ok and all(
-        isinstance(p, list) and len(p) == 2 and all(_is_number(c) for c in p) for p in value
+def _is_point_list(value: Any, fewest: int, most: int) -> bool:
+    """Whether ``value`` is a list of ``fewest`` to ``most`` drawing points [x, y]."""
+    return (
+        isinstance(value, list)
+        and fewest <= len(value) <= most
+        and all(
+            isinstance(p, list) and len(p) == 2 and all(_is_number(c) for c in p) for p in value
+        )
     )
-    if not ok:
+
+
+def _points(value: Any, name: str) -> PosturePoints:
+    if not _is_point_list(value, 3, 3):
         raise CadError(
             f"{name}: must be three drawing points [[x, y], [x, y], [x, y]] (limbs 1, 2, 3), "
             f"got {json.dumps(value)[:80]}"
@@ -316,11 +323,7 @@ def _points(value: Any, name: str) -> PosturePoints:
 
 
 def _mouths(value: Any) -> tuple[Point, ...]:
-    ok = isinstance(value, list) and 1 <= len(value) <= 2
-    ok = ok and all(
-        isinstance(p, list) and len(p) == 2 and all(_is_number(c) for c in p) for p in value
-    )
-    if not ok:
+    if not _is_point_list(value, 1, 2):
         raise CadError(
             f"mouths: must be one or two drawing points [[x, y], [x, y]] on the mouths of a "
             f"closed outline, got {json.dumps(value)[:80]}"
